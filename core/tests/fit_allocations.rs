@@ -5,6 +5,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use glovetrack_core::Camera;
+use glovetrack_core::detect::Glove;
 use glovetrack_core::fit::{ALL_ACTIVE, FitConfig, Fitter, Prior, Problem, Targets};
 use glovetrack_core::model::{HandGeometry, NUM_PARAMS, Pose, forward_kinematics};
 use nalgebra::{UnitQuaternion, Vector3};
@@ -41,8 +42,12 @@ fn a_fit_of_many_iterations_allocates_nothing() {
         pose: start,
         sigma: [0.5; NUM_PARAMS],
     };
+    // Surface markers: their offsets are recomputed at every evaluation.
+    let markers = Glove::unique().marker_model(&hand, true);
+    assert!(!markers.is_on_joints());
     let problem = Problem {
         hand: &hand,
+        markers: &markers,
         camera: &camera,
         targets: &targets,
         prior: Some(&prior),

@@ -7,6 +7,7 @@ use std::io::Write;
 use std::time::Instant;
 
 use glovetrack_core::fit::{ALL_ACTIVE, FitConfig, Fitter, Problem, Targets};
+use glovetrack_core::model::MarkerModel;
 use glovetrack_core::synth::{self, SynthConfig};
 use glovetrack_core::track::Motion;
 use glovetrack_core::{Descriptor, Sequence, Tracker, TrackerConfig};
@@ -153,6 +154,7 @@ fn measure(name: &'static str, seq: &Sequence, repeat: usize) -> Result<Case, Cl
             let prior = Motion::base_prior(&prediction, pose);
             let problem = Problem {
                 hand: &hand,
+                markers: &MarkerModel::on_joints(),
                 camera: &seq.camera,
                 targets: &targets,
                 prior: Some(&prior),

@@ -39,7 +39,9 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
             Some(d) => read_descriptors(d)?,
             None => {
                 let frames = crate::io::frame_sources(&seq, path)?;
+                let markers = frames.marker_model(&hand);
                 let mut tracker = Tracker::new(seq.camera.clone(), hand, config.clone());
+                tracker.set_markers(markers);
                 let mut out = Vec::with_capacity(seq.frames.len());
                 for (i, frame) in seq.frames.iter().enumerate() {
                     out.push(tracker.track(frame.t, &frames.observations(i, frame)?));

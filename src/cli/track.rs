@@ -20,7 +20,9 @@ pub fn run(args: TrackArgs) -> Result<(), CliError> {
     let (seq, hand) = crate::io::read_sequence(&args.sequence)?;
     let config = crate::io::read_tracker_config(args.config.as_deref())?;
     let frames = crate::io::frame_sources(&seq, &args.sequence)?;
+    let markers = frames.marker_model(&hand);
     let mut tracker = Tracker::new(seq.camera.clone(), hand, config);
+    tracker.set_markers(markers);
     let mut out = BufWriter::new(std::io::stdout().lock());
     let progress = std::io::stderr().is_terminal();
     let total = seq.frames.len();

@@ -6,6 +6,7 @@ pub mod image;
 use std::path::{Path, PathBuf};
 
 use glovetrack_core::detect::{Detector, DetectorConfig, Glove};
+use glovetrack_core::model::MarkerModel;
 use glovetrack_core::{Frame, HandGeometry, InputError, Observation, Sequence, TrackerConfig};
 
 /// Why an input file could not be used.
@@ -52,6 +53,9 @@ pub fn read_tracker_config(path: Option<&Path>) -> Result<TrackerConfig, ReadErr
 /// images through the detector (one per sequence, so its buffers are reused).
 pub struct FrameSources {
     path: PathBuf,
+    glove: Glove,
+    /// Whether any frame is an image.
+    images: bool,
     detector: std::cell::RefCell<Detector>,
     camera_size: (u32, u32),
 }
@@ -67,12 +71,20 @@ pub fn frame_sources(seq: &Sequence, path: &Path) -> Result<FrameSources, ReadEr
         .map_err(|e| input(InputError::new(None, "glove", e.to_string())))?;
     Ok(FrameSources {
         path: path.to_path_buf(),
+        images: seq.frames.iter().any(|f| f.markers.is_none()),
+        glove,
         detector: std::cell::RefCell::new(detector),
         camera_size: (seq.camera.width, seq.camera.height),
     })
 }
 
 impl FrameSources {
+    /// Where the markers of these frames lie on `hand`: the glove's surface
+    /// when they come from images, unless the glove says otherwise.
+    pub fn marker_model(&self, hand: &HandGeometry) -> MarkerModel {
+        self.glove.marker_model(hand, self.images)
+    }
+
     /// The observations of frame `index`: its markers, or the candidates the
     /// detector finds in its image (a path relative to the sequence file, or base64).
     pub fn observations(&self, index: usize, frame: &Frame) -> Result<Vec<Observation>, ReadError> {

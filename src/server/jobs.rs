@@ -49,6 +49,8 @@ pub struct JobStatus {
 pub struct JobInput {
     pub camera: Camera,
     pub hand: HandGeometry,
+    /// Where the frames' markers lie on the hand.
+    pub markers: glovetrack_core::model::MarkerModel,
     pub frames: Vec<(f64, Vec<Observation>)>,
 }
 
@@ -217,7 +219,11 @@ impl JobRegistry {
             }),
         });
         let run = Run {
-            tracker: Tracker::new(input.camera, input.hand, TrackerConfig::default()),
+            tracker: {
+                let mut tracker = Tracker::new(input.camera, input.hand, TrackerConfig::default());
+                tracker.set_markers(input.markers);
+                tracker
+            },
             frames: input.frames.into_iter(),
         };
         let lane = pool.lane(1);

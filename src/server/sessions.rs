@@ -88,11 +88,13 @@ pub fn fit_frame(
         }
         Err(panic) => {
             metrics::counter!("glovetrack_frames_total", "source" => source.name(), "outcome" => "failed").increment(1);
+            let markers = tracker.markers().clone();
             *tracker = Tracker::new(
                 tracker.camera().clone(),
                 tracker.hand().clone(),
                 tracker.config().clone(),
             );
+            tracker.set_markers(markers);
             let why = panic
                 .downcast_ref::<&str>()
                 .map(|s| s.to_string())
@@ -189,7 +191,14 @@ impl Session {
         let mut slot = lock(&self.detector);
         let detector = match &mut *slot {
             Some(d) => d,
-            empty => empty.insert(super::images::detector_for(&self.settings.glove)?),
+            empty => {
+                let detector = super::images::detector_for(&self.settings.glove)?;
+                // From the first image on, markers are the detector's centroids of surface paint.
+                let mut tracker = lock(&self.tracker);
+                let markers = detector.glove().marker_model(tracker.hand(), true);
+                tracker.set_markers(markers);
+                empty.insert(detector)
+            }
         };
         super::images::detect_markers(self.camera(), detector, image, max_pixels)
     }

@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::model::{Finger, Joint};
+use crate::model::{Finger, GloveSurface, HandGeometry, Joint, MarkerModel, MarkerPlacement};
 use crate::sequence::{GloveName, GloveSpec, InputError, parse_json};
 
 /// Colours whose chromaticities lie closer than this cannot be told apart
@@ -82,6 +82,13 @@ pub struct Glove {
     /// Width of one band along the bone, metres.
     #[serde(default = "default_band_width")]
     pub band_width: f64,
+    /// The glove's proportions, on which the markers' paint lies.
+    #[serde(default)]
+    pub surface: GloveSurface,
+    /// What the marker centroids measure. Absent: the surface for image
+    /// frames (the detector's centroids), the joints for marker lists.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub marker_placement: Option<MarkerPlacement>,
 }
 
 fn default_band_width() -> f64 {
@@ -121,6 +128,8 @@ pub enum GloveError {
     BandWidth(f64),
     #[error("glove: the palette holds {0} colours; at most {MAX_COLOURS} fit the classifier")]
     TooManyColours(usize),
+    #[error("glove surface: {0}")]
+    Surface(&'static str),
 }
 
 /// Most palette colours a glove may have (the classifier's class codes).
@@ -200,6 +209,8 @@ impl Glove {
             }),
             markers: Joint::ALL.to_vec(),
             band_width: DEFAULT_BAND_WIDTH,
+            surface: GloveSurface::default(),
+            marker_placement: None,
         }
     }
 
@@ -223,6 +234,8 @@ impl Glove {
             joint_types: None,
             markers,
             band_width: DEFAULT_BAND_WIDTH,
+            surface: GloveSurface::default(),
+            marker_placement: None,
         }
     }
 
@@ -304,6 +317,33 @@ impl Glove {
         self.colour_index(name)
     }
 
+    /// Length of a fingertip's cap in the centre colour: a unique glove's
+    /// cap is one band wide with a joint-type band behind it, a simple
+    /// glove's runs over both.
+    pub fn cap_length(&self) -> f64 {
+        match self.kind {
+            GloveKind::Unique => self.band_width,
+            GloveKind::Simple => 2.0 * self.band_width,
+        }
+    }
+
+    /// The points this glove's marker centroids measure on `hand`: its
+    /// `marker_placement`, or else the surface when they come from
+    /// `images` and the joints when they come as marker lists.
+    pub fn marker_model(&self, hand: &HandGeometry, images: bool) -> MarkerModel {
+        let default = if images {
+            MarkerPlacement::Surface
+        } else {
+            MarkerPlacement::Joints
+        };
+        match self.marker_placement.unwrap_or(default) {
+            MarkerPlacement::Joints => MarkerModel::on_joints(),
+            MarkerPlacement::Surface => {
+                MarkerModel::on_surface(hand, &self.surface, self.band_width, self.cap_length())
+            }
+        }
+    }
+
     /// Whether `joint` carries a marker on this glove.
     pub fn has_marker(&self, joint: Joint) -> bool {
         self.markers.contains(&joint)
@@ -317,6 +357,7 @@ impl Glove {
         if !(0.001..=0.05).contains(&self.band_width) {
             return Err(GloveError::BandWidth(self.band_width));
         }
+        self.surface.validate().map_err(GloveError::Surface)?;
         for (i, a) in self.palette.iter().enumerate() {
             let sum = a.rgb.iter().map(|&c| c as u32).sum::<u32>();
             if sum < MIN_COLOUR_SUM {

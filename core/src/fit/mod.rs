@@ -15,7 +15,9 @@ use nalgebra::{SMatrix, SVector, Vector2};
 use serde::{Deserialize, Serialize};
 
 use crate::camera::Camera;
-use crate::model::{HandGeometry, Kinematics, NUM_JOINTS, NUM_PARAMS, Pose, PoseDelta};
+use crate::model::{
+    HandGeometry, Kinematics, MarkerModel, NUM_JOINTS, NUM_PARAMS, Pose, PoseDelta,
+};
 
 /// Normal-equation matrix of the full problem.
 pub type Hessian = SMatrix<f64, NUM_PARAMS, NUM_PARAMS>;
@@ -92,6 +94,8 @@ pub const RIGID: ActiveSet = {
 #[derive(Clone, Copy, Debug)]
 pub struct Problem<'a> {
     pub hand: &'a HandGeometry,
+    /// Where on the hand each target's marker lies.
+    pub markers: &'a MarkerModel,
     pub camera: &'a Camera,
     pub targets: &'a Targets,
     pub prior: Option<&'a Prior>,
@@ -235,14 +239,15 @@ impl Fitter {
         linearize(&mut self.kin, config, problem, pose, None)
     }
 
-    /// Pixel residual per joint and their RMS over the targets.
+    /// Pixel residual per joint (projected marker point to target) and
+    /// their RMS over the targets.
     pub fn residuals_px(&mut self, problem: &Problem, pose: &Pose) -> ([f64; NUM_JOINTS], f64) {
-        self.kin.update(problem.hand, pose);
+        pose_kinematics(&mut self.kin, problem, pose);
         let mut out = [0.0; NUM_JOINTS];
         let (mut sum, mut n) = (0.0, 0);
         for (j, r) in out.iter_mut().enumerate() {
             if problem.targets.has(j) {
-                *r = (problem.camera.project(&self.kin.points[j]) - problem.targets.uv[j]).norm();
+                *r = (problem.camera.project(&self.kin.markers[j]) - problem.targets.uv[j]).norm();
                 sum += *r * *r;
                 n += 1;
             }
@@ -278,8 +283,14 @@ fn linearize(
     pose: &Pose,
     normal: Option<(&mut Hessian, &mut Gradient)>,
 ) -> Cost {
-    kin.update(problem.hand, pose);
+    pose_kinematics(kin, problem, pose);
     residuals::evaluate(config, problem, pose, kin, normal)
+}
+
+/// Joints and marker points of `pose`, in place.
+fn pose_kinematics(kin: &mut Kinematics, problem: &Problem, pose: &Pose) {
+    kin.update(problem.hand, pose);
+    problem.markers.place(kin);
 }
 
 /// The diagonal of (L·Lᵀ)⁻¹ from the Cholesky factor `l`: with X = L⁻¹

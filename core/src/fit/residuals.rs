@@ -116,14 +116,14 @@ fn add_markers(
             continue;
         }
         let scale = w.sqrt() * inv_sigma;
-        let (uv, proj) = problem.camera.project_with_jacobian(&kin.points[j]);
+        let (uv, proj) = problem.camera.project_with_jacobian(&kin.markers[j]);
         let r = (uv - problem.targets.uv[j]) * scale;
         let (rho, drho) = config.robust_loss.apply(r.norm_squared());
         cost += 0.5 * rho;
         let Some((h, g)) = normal.as_mut() else {
             continue;
         };
-        let (jx, chain) = kin.point_jacobian(j);
+        let (jx, chain) = kin.marker_jacobian(j);
         let jr: SMatrix<f64, 2, SPARSE_COLUMNS> = proj * jx * (scale * drho.sqrt());
         let r = r * drho.sqrt();
         // Straight into the blocks of JᵀJ: global×global, global×chain and

@@ -86,6 +86,7 @@ fn gradient_of_every_residual_block_matches_central_differences() {
         };
         let problem = Problem {
             hand: &hand,
+            markers: &MarkerModel::on_joints(),
             camera: &camera,
             targets: &targets,
             prior: Some(&prior),
@@ -140,6 +141,7 @@ fn exact_markers_are_fitted_back_to_the_true_joints() {
         let targets = exact_targets(&hand, &camera, &truth);
         let problem = Problem {
             hand: &hand,
+            markers: &MarkerModel::on_joints(),
             camera: &camera,
             targets: &targets,
             prior: None,
@@ -181,6 +183,7 @@ fn a_rigid_fit_moves_only_position_and_orientation() {
     let start = perturb(&mut rng, &truth, 0.3);
     let problem = Problem {
         hand: &hand,
+        markers: &MarkerModel::on_joints(),
         camera: &camera,
         targets: &targets,
         prior: None,
@@ -208,6 +211,7 @@ fn hidden_joints_follow_the_prior() {
     };
     let problem = Problem {
         hand: &hand,
+        markers: &MarkerModel::on_joints(),
         camera: &camera,
         targets: &targets,
         prior: Some(&prior),

@@ -21,6 +21,11 @@ pub const SPARSE_COLUMNS: usize = 10;
 pub struct Kinematics {
     /// The 21 points in the camera frame, metres.
     pub points: [Vector3<f64>; NUM_JOINTS],
+    /// The points the markers' centroids measure; [`Kinematics::update`] puts
+    /// them on the joints and a [`MarkerModel`](super::MarkerModel) moves them.
+    pub markers: [Vector3<f64>; NUM_JOINTS],
+    /// Hand frame to camera frame (rotation, times the mirror of a left hand).
+    hand_axes: Matrix3<f64>,
     /// Per chain and angle, the camera-frame axis (signs folded in) about
     /// which that angle turns the rest of the chain.
     axes: [[Vector3<f64>; 4]; 5],
@@ -30,6 +35,8 @@ impl Default for Kinematics {
     fn default() -> Self {
         Kinematics {
             points: [Vector3::zeros(); NUM_JOINTS],
+            markers: [Vector3::zeros(); NUM_JOINTS],
+            hand_axes: Matrix3::identity(),
             axes: [[Vector3::zeros(); 4]; 5],
         }
     }
@@ -78,12 +85,44 @@ impl Kinematics {
             let flex_cam = m * flex_axis * (-mirror);
             self.axes[c] = [abd_axis, flex_cam, flex_cam, flex_cam];
         }
+        self.hand_axes = m;
+        self.markers = self.points;
+    }
+
+    /// Hand frame to camera frame: the columns are the hand's x, y and z axes.
+    pub fn hand_axes(&self) -> &Matrix3<f64> {
+        &self.hand_axes
+    }
+
+    /// Camera-frame axis about which angle `slot` (abduction, then the three
+    /// flexions) of chain `chain` turns the rest of it.
+    pub fn chain_axis(&self, chain: usize, slot: usize) -> &Vector3<f64> {
+        &self.axes[chain][slot]
     }
 
     /// d(point j)/d(parameters) restricted to its non-zero columns
     /// ([`SPARSE_COLUMNS`]); the last four belong to the chain returned.
     pub fn point_jacobian(&self, j: usize) -> (SMatrix<f64, 3, SPARSE_COLUMNS>, Option<usize>) {
-        let x = self.points[j];
+        self.jacobian_at(j, &self.points[j])
+    }
+
+    /// [`Kinematics::point_jacobian`] of marker point j. The offset from the
+    /// joint rides on the link that carries the joint, which is exact for
+    /// its part fixed in that link's frame. The part toward the camera also
+    /// turns with the view ray and, for a ring, with half the next joint's
+    /// flexion; both change it by a small angle times a few millimetres, so
+    /// it is held fixed for the step and recomputed at the next evaluation.
+    pub fn marker_jacobian(&self, j: usize) -> (SMatrix<f64, 3, SPARSE_COLUMNS>, Option<usize>) {
+        self.jacobian_at(j, &self.markers[j])
+    }
+
+    /// The sparse Jacobian of a point `x` fixed on the link that carries joint j.
+    fn jacobian_at(
+        &self,
+        j: usize,
+        x: &Vector3<f64>,
+    ) -> (SMatrix<f64, 3, SPARSE_COLUMNS>, Option<usize>) {
+        let x = *x;
         let r = x - self.points[0];
         let mut jac = SMatrix::<f64, 3, SPARSE_COLUMNS>::zeros();
         jac[(0, 0)] = 1.0;
@@ -116,18 +155,29 @@ impl Kinematics {
 
     /// The dense 3×26 Jacobian of point j (for tests and tools).
     pub fn dense_point_jacobian(&self, j: usize) -> SMatrix<f64, 3, NUM_PARAMS> {
-        let (sparse, chain) = self.point_jacobian(j);
-        let mut dense = SMatrix::<f64, 3, NUM_PARAMS>::zeros();
-        dense
-            .fixed_view_mut::<3, 6>(0, 0)
-            .copy_from(&sparse.fixed_view::<3, 6>(0, 0));
-        if let Some(c) = chain {
-            dense
-                .fixed_view_mut::<3, 4>(0, ANGLES + 4 * c)
-                .copy_from(&sparse.fixed_view::<3, 4>(0, 6));
-        }
-        dense
+        densify(self.point_jacobian(j))
     }
+
+    /// The dense 3×26 Jacobian of marker point j (for tests and tools).
+    pub fn dense_marker_jacobian(&self, j: usize) -> SMatrix<f64, 3, NUM_PARAMS> {
+        densify(self.marker_jacobian(j))
+    }
+}
+
+/// A sparse point Jacobian spread over all 26 columns.
+fn densify(
+    (sparse, chain): (SMatrix<f64, 3, SPARSE_COLUMNS>, Option<usize>),
+) -> SMatrix<f64, 3, NUM_PARAMS> {
+    let mut dense = SMatrix::<f64, 3, NUM_PARAMS>::zeros();
+    dense
+        .fixed_view_mut::<3, 6>(0, 0)
+        .copy_from(&sparse.fixed_view::<3, 6>(0, 0));
+    if let Some(c) = chain {
+        dense
+            .fixed_view_mut::<3, 4>(0, ANGLES + 4 * c)
+            .copy_from(&sparse.fixed_view::<3, 4>(0, 6));
+    }
+    dense
 }
 
 #[cfg(test)]

@@ -4,6 +4,7 @@
 mod geometry;
 mod joints;
 mod kinematics;
+mod markers;
 pub mod occlusion;
 mod pose;
 
@@ -12,5 +13,6 @@ pub use joints::{
     ANGLE_NAMES, Finger, Handedness, Joint, NUM_ANGLES, NUM_JOINTS, NUM_PARAMS, angle_index,
 };
 pub use kinematics::{Kinematics, SPARSE_COLUMNS, forward_kinematics};
+pub use markers::{GloveSurface, MarkerModel, MarkerPlacement};
 pub use occlusion::{visible_among, visible_points};
 pub use pose::{ANGLES, ORIENTATION, Pose, PoseDelta};

@@ -106,13 +106,9 @@ pub enum RenderError {
     Config(&'static str),
 }
 
-/// Glove proportions, as shares of hand length.
-const FINGER_RADIUS: [f64; 5] = [0.052, 0.047, 0.048, 0.045, 0.040];
-const SEGMENT_TAPER: [f64; 3] = [1.0, 0.9, 0.82];
-const THUMB_METACARPAL_RADIUS: f64 = 0.065;
-const PALM_HALF_THICKNESS: f64 = 0.06;
+/// Glove proportions the markers do not depend on, as shares of hand length
+/// (the rest are the glove's [`crate::model::GloveSurface`]).
 const PALM_MARGIN: f64 = 0.05;
-const FOREARM_RADIUS: f64 = 0.095;
 const FOREARM_LENGTH: f64 = 0.9;
 
 /// What paints a surface point.
@@ -574,11 +570,7 @@ fn build_scene(
         let js = f.joints();
         let p = js.map(|j| joints[j.index()]);
         for seg in 0..3 {
-            let r = if f == Finger::Thumb && seg == 0 {
-                THUMB_METACARPAL_RADIUS * hl
-            } else {
-                FINGER_RADIUS[f.index()] * SEGMENT_TAPER[seg] * hl
-            };
+            let r = glove.surface.bone_radius(f, seg) * hl;
             let (a, b) = (p[seg], p[seg + 1]);
             let axis = (b - a).try_normalize(1e-9).unwrap_or(V3::x());
             let end = if seg == 2 { b - axis * r } else { b };
@@ -618,8 +610,9 @@ fn build_scene(
     }
     let hull = convex_hull(&outline);
     let mid_y = palm.iter().map(|q| q.y).sum::<f64>() / 5.0;
-    let top = palm.iter().map(|q| q.y).fold(f64::NEG_INFINITY, f64::max) + PALM_HALF_THICKNESS * hl;
-    let bottom = palm.iter().map(|q| q.y).fold(f64::INFINITY, f64::min) - PALM_HALF_THICKNESS * hl;
+    let thickness = glove.surface.palm_half_thickness * hl;
+    let top = palm.iter().map(|q| q.y).fold(f64::NEG_INFINITY, f64::max) + thickness;
+    let bottom = palm.iter().map(|q| q.y).fold(f64::INFINITY, f64::min) - thickness;
     let mut planes = Vec::new();
     let mut plane = |n_hand: V3, p_hand: V3| {
         let n = to_cam_dir(n_hand);
@@ -665,7 +658,7 @@ fn build_scene(
     // Forearm with the wrist band just behind the wrist.
     let x_axis = to_cam_dir(V3::x());
     let wrist = joints[0];
-    let r = FOREARM_RADIUS * hl;
+    let r = glove.surface.forearm_radius * hl;
     let mut marks = Vec::new();
     if let (Some(wc), true) = (colour(Role::Wrist), glove.has_marker(Joint::Wrist)) {
         marks.push(Mark {

@@ -18,8 +18,8 @@ use crate::camera::Camera;
 use crate::descriptor::{Descriptor, Params, Quality, Status};
 use crate::fit::{ALL_ACTIVE, FitConfig, FitResult, Fitter, Prior, Problem, Targets};
 use crate::model::{
-    ANGLES, Finger, HandGeometry, Joint, NUM_JOINTS, NUM_PARAMS, Pose, forward_kinematics,
-    visible_among,
+    ANGLES, Finger, HandGeometry, Joint, Kinematics, MarkerModel, NUM_JOINTS, NUM_PARAMS, Pose,
+    forward_kinematics, visible_among,
 };
 use crate::sequence::{Label, Observation};
 
@@ -47,6 +47,9 @@ const MAX_CANDIDATES: usize = 8;
 pub struct Tracker {
     camera: Camera,
     hand: HandGeometry,
+    /// Where on the hand the markers lie (default: on the joints).
+    #[serde(default)]
+    markers: MarkerModel,
     config: TrackerConfig,
     /// Frames tracked so far.
     frames: u64,
@@ -121,6 +124,7 @@ impl Tracker {
         Tracker {
             camera,
             hand,
+            markers: MarkerModel::on_joints(),
             config,
             frames: 0,
             motion: None,
@@ -131,6 +135,17 @@ impl Tracker {
             hidden_tried: [(0, 0); 5],
             scratch: Scratch::default(),
         }
+    }
+
+    /// Measures the markers at `markers` from now on (see
+    /// [`crate::detect::Glove::marker_model`]).
+    pub fn set_markers(&mut self, markers: MarkerModel) {
+        self.markers = markers;
+    }
+
+    /// Where the tracker takes the markers to lie.
+    pub fn markers(&self) -> &MarkerModel {
+        &self.markers
     }
 
     pub fn camera(&self) -> &Camera {
@@ -284,13 +299,18 @@ impl Tracker {
         out
     }
 
+    /// Where the markers of `pose` project: the candidates are compared with these.
     fn project_all(&self, pose: &Pose) -> [Vector2<f64>; NUM_JOINTS] {
-        forward_kinematics(&self.hand, pose).map(|p| self.camera.project(&p))
+        let mut kin = Kinematics::default();
+        kin.update(&self.hand, pose);
+        self.markers.place(&mut kin);
+        kin.markers.map(|p| self.camera.project(&p))
     }
 
     fn fit(&mut self, targets: &Targets, prior: Option<&Prior>, start: &Pose) -> FitResult {
         let problem = Problem {
             hand: &self.hand,
+            markers: &self.markers,
             camera: &self.camera,
             targets,
             prior,
@@ -344,6 +364,7 @@ impl Tracker {
         let Tracker {
             scratch,
             hand,
+            markers,
             camera,
             ..
         } = self;
@@ -351,6 +372,7 @@ impl Tracker {
             &mut scratch.fitter,
             &scratch.fit_config,
             hand,
+            markers,
             camera,
             &targets,
             &mut iterations,
@@ -554,6 +576,7 @@ impl Tracker {
         let Tracker {
             scratch,
             hand,
+            markers,
             camera,
             ..
         } = self;
@@ -561,6 +584,7 @@ impl Tracker {
             &mut scratch.fitter,
             &scratch.fit_config,
             hand,
+            markers,
             camera,
             &outcome.targets,
             &mut outcome.iterations,
@@ -631,6 +655,7 @@ impl Tracker {
                 let prior = m.prior(&self.config.prediction, predicted, t);
                 let problem = Problem {
                     hand: &self.hand,
+                    markers: &self.markers,
                     camera: &self.camera,
                     targets: &outcome.targets,
                     prior: Some(&prior),
@@ -681,6 +706,7 @@ impl Tracker {
         let targets = Targets::default();
         let problem = Problem {
             hand: &self.hand,
+            markers: &self.markers,
             camera: &self.camera,
             targets: &targets,
             prior: None,

@@ -5,7 +5,9 @@ use nalgebra::{UnitQuaternion, Vector3};
 
 use crate::camera::Camera;
 use crate::fit::{ALL_ACTIVE, FitConfig, FitResult, Fitter, Problem, RIGID, Targets};
-use crate::model::{HandGeometry, Joint, NUM_ANGLES, NUM_JOINTS, Pose, forward_kinematics};
+use crate::model::{
+    HandGeometry, Joint, MarkerModel, NUM_ANGLES, NUM_JOINTS, Pose, forward_kinematics,
+};
 
 /// Shapes the fit starts from when it has nothing better: open, relaxed and a
 /// fist (per finger: abduction, then three flexions; thumb first).
@@ -59,6 +61,7 @@ pub fn fit_from_scratch(
     fitter: &mut Fitter,
     config: &FitConfig,
     hand: &HandGeometry,
+    markers: &MarkerModel,
     camera: &Camera,
     targets: &Targets,
     iterations: &mut u32,
@@ -67,13 +70,14 @@ pub fn fit_from_scratch(
         return None;
     }
     let mut best: Option<FitResult> = None;
-    for placement in rigid_placements(fitter, config, hand, camera, targets, iterations)
+    for placement in rigid_placements(fitter, config, hand, markers, camera, targets, iterations)
         .into_iter()
         .flatten()
     {
         for shape in &START_SHAPES {
             let problem = Problem {
                 hand,
+                markers,
                 camera,
                 targets,
                 prior: None,
@@ -98,6 +102,7 @@ fn rigid_placements(
     fitter: &mut Fitter,
     config: &FitConfig,
     hand: &HandGeometry,
+    markers: &MarkerModel,
     camera: &Camera,
     targets: &Targets,
     iterations: &mut u32,
@@ -134,6 +139,7 @@ fn rigid_placements(
         let start = Pose::new(centre * depth - q * local_centre, q, *shape);
         let problem = Problem {
             hand,
+            markers,
             camera,
             targets: used,
             prior: None,

@@ -158,9 +158,13 @@ fn job_input(
         };
         frames.push((frame.t, observations));
     }
+    let markers = glovetrack_core::detect::Glove::from_spec(&sequence.glove)
+        .map_err(|e| ApiError::Invalid(e.to_string()))?
+        .marker_model(&hand, detector.is_some());
     Ok(JobInput {
         camera: sequence.camera,
         hand,
+        markers,
         frames,
     })
 }
