@@ -1,0 +1,91 @@
+//! A round trip through rendered glove frames: render a short motion, detect
+//! the markers, track them with the glove's surface marker model and with
+//! markers taken to lie on the joints, and score both against the truth.
+
+use glovetrack_core::detect::{Detector, DetectorConfig, Glove};
+use glovetrack_core::model::{MarkerModel, forward_kinematics};
+use glovetrack_core::render::{RenderConfig, Renderer, random_scene};
+use glovetrack_core::{Camera, HandGeometry, Label, Observation, Pose, Tracker, TrackerConfig};
+
+/// A frame's pose, its detections and the exact projections of the joints
+/// whose markers it shows.
+type RenderedFrame = (Pose, Vec<Observation>, Vec<Observation>);
+
+/// Frames of a slow closing motion.
+fn rendered_frames(seed: u64, frames: usize) -> Vec<RenderedFrame> {
+    let (camera, hand, glove) = (Camera::vga(), HandGeometry::default(), Glove::unique());
+    let start = random_scene(&hand, &camera, seed, 0, 0.0, 0.0).pose;
+    let end = random_scene(&hand, &camera, seed, 1, 0.0, 0.0).pose;
+    let config = RenderConfig {
+        noise_sigma: 2.0 / 255.0,
+        blur_sigma: 0.5,
+        ..RenderConfig::default()
+    };
+    let mut renderer = Renderer::default();
+    let mut detector = Detector::new(&glove, DetectorConfig::default()).unwrap();
+    (0..frames)
+        .map(|i| {
+            let s = 0.4 * i as f64 / frames as f64;
+            let mut pose = start;
+            for (a, b) in pose.angles.iter_mut().zip(end.angles) {
+                *a = *a * (1.0 - s) + b * s;
+            }
+            let out = renderer
+                .render(&camera, &hand, &pose, &glove, &config, seed + i as u64)
+                .unwrap();
+            let found = detector.detect(&out.image.view());
+            let exact = out
+                .markers
+                .iter()
+                .filter(|m| m.area >= 20)
+                .map(|m| Observation {
+                    label: Label::Joint(m.joint),
+                    u: m.projected[0],
+                    v: m.projected[1],
+                    score: 1.0,
+                })
+                .collect();
+            let detected = found.iter().map(|c| c.marker.observation()).collect();
+            (pose, detected, exact)
+        })
+        .collect()
+}
+
+/// Mean per-joint error of tracking the detections (or the exact points)
+/// of `frames` with markers at `markers`, metres.
+fn mpjpe(frames: &[RenderedFrame], markers: MarkerModel, exact: bool) -> f64 {
+    let hand = HandGeometry::default();
+    let mut tracker = Tracker::new(Camera::vga(), hand.clone(), TrackerConfig::default());
+    tracker.set_markers(markers);
+    let mut total = 0.0;
+    for (i, (pose, detected, exact_points)) in frames.iter().enumerate() {
+        let observations = if exact { exact_points } else { detected };
+        let d = tracker.track(i as f64 / 30.0, observations);
+        let truth = forward_kinematics(&hand, pose);
+        total += truth
+            .iter()
+            .zip(d.joints)
+            .map(|(t, p)| (t - nalgebra::Vector3::from(p)).norm())
+            .sum::<f64>();
+    }
+    total / (21 * frames.len()) as f64
+}
+
+#[test]
+fn surface_markers_track_rendered_frames_far_better_than_markers_on_the_joints() {
+    let hand = HandGeometry::default();
+    for seed in [3, 8] {
+        let frames = rendered_frames(seed, 8);
+        let surface = mpjpe(&frames, Glove::unique().marker_model(&hand, true), false);
+        let joints = mpjpe(&frames, MarkerModel::on_joints(), false);
+        let exact = mpjpe(&frames, MarkerModel::on_joints(), true);
+        eprintln!(
+            "seed {seed}: surface markers {:.1} mm, markers on the joints {:.1} mm, exact {:.1} mm",
+            1e3 * surface,
+            1e3 * joints,
+            1e3 * exact
+        );
+        assert!(surface < 0.5 * joints, "{surface} vs {joints}");
+        assert!(surface < 1.5 * exact + 0.003, "{surface} vs exact {exact}");
+    }
+}
