@@ -149,8 +149,9 @@ fn calibrate_glove_writes_a_usable_glove_for_a_colour_cast() {
 }
 
 /// Renders a short smooth motion and tracks it three ways: through the
-/// images, through the rendered markers' true centres, and through the
-/// joints' own projections (for the visible markers). Returns the MPJPEs (m).
+/// images, through the rendered markers' true centres (as surface points),
+/// and through the joints' own projections (for the visible markers).
+/// Returns the MPJPEs (m).
 fn track_three_ways(dir: &Path, frames: usize) -> [f64; 3] {
     use glovetrack::core::model::forward_kinematics;
     let (camera, hand) = (Camera::vga(), HandGeometry::default());
@@ -187,8 +188,18 @@ fn track_three_ways(dir: &Path, frames: usize) -> [f64; 3] {
         sequences[2].push(serde_json::json!({"t": t, "markers": joints}));
         truth.push(forward_kinematics(&hand, &pose));
     }
-    let mpjpe = |frames: &Vec<serde_json::Value>, file: &str| -> f64 {
-        let seq = serde_json::json!({"camera": camera, "glove": "unique", "frames": frames});
+    // The true centres are surface points too: the glove says so.
+    let on_surface = Glove {
+        marker_placement: Some(glovetrack::core::model::MarkerPlacement::Surface),
+        ..Glove::unique()
+    };
+    let gloves = [
+        serde_json::json!("unique"),
+        serde_json::to_value(&on_surface).unwrap(),
+        serde_json::json!("unique"),
+    ];
+    let mpjpe = |k: usize, file: &str| -> f64 {
+        let seq = serde_json::json!({"camera": camera, "glove": gloves[k], "frames": sequences[k]});
         let path = dir.join(file);
         std::fs::write(&path, seq.to_string()).unwrap();
         let out = glovetrack(&["track", path.to_str().unwrap()]);
@@ -207,9 +218,9 @@ fn track_three_ways(dir: &Path, frames: usize) -> [f64; 3] {
         total / (21 * truth.len()) as f64
     };
     [
-        mpjpe(&sequences[0], "images.json"),
-        mpjpe(&sequences[1], "centres.json"),
-        mpjpe(&sequences[2], "joints.json"),
+        mpjpe(0, "images.json"),
+        mpjpe(1, "centres.json"),
+        mpjpe(2, "joints.json"),
     ]
 }
 
@@ -223,6 +234,11 @@ fn track_on_image_frames_is_as_good_as_on_the_true_marker_centres() {
         1e3 * centres,
         1e3 * joints
     );
-    // Detection adds little to what the markers' place on the glove costs.
+    // Detection adds little to what the markers' place on the glove costs,
+    // and the marker model leaves little of that.
     assert!(images <= 1.2 * centres + 0.002, "{images} vs {centres}");
+    assert!(
+        images <= 1.5 * joints && images <= 0.008,
+        "{images} vs {joints}"
+    );
 }
