@@ -4,18 +4,20 @@
 
 use glovetrack_core::detect::{Detector, DetectorConfig, Glove};
 use glovetrack_core::model::{MarkerModel, forward_kinematics};
-use glovetrack_core::render::{RenderConfig, Renderer, random_scene};
+use glovetrack_core::render::{RenderConfig, Renderer};
+use glovetrack_core::track::START_SHAPES;
 use glovetrack_core::{Camera, HandGeometry, Label, Observation, Pose, Tracker, TrackerConfig};
+use nalgebra::{UnitQuaternion, Vector3};
 
 /// A frame's pose, its detections and the exact projections of the joints
 /// whose markers it shows.
 type RenderedFrame = (Pose, Vec<Observation>, Vec<Observation>);
 
-/// Frames of a slow closing motion.
-fn rendered_frames(seed: u64, frames: usize) -> Vec<RenderedFrame> {
+/// Frames of the back of the hand turning by `turn` (roll, pitch, yaw)
+/// while it closes from open toward relaxed.
+fn rendered_frames(turn: [f64; 3], frames: usize) -> Vec<RenderedFrame> {
     let (camera, hand, glove) = (Camera::vga(), HandGeometry::default(), Glove::unique());
-    let start = random_scene(&hand, &camera, seed, 0, 0.0, 0.0).pose;
-    let end = random_scene(&hand, &camera, seed, 1, 0.0, 0.0).pose;
+    let back = UnitQuaternion::from_basis_unchecked(&[-Vector3::y(), -Vector3::z(), Vector3::x()]);
     let config = RenderConfig {
         noise_sigma: 2.0 / 255.0,
         blur_sigma: 0.5,
@@ -25,13 +27,14 @@ fn rendered_frames(seed: u64, frames: usize) -> Vec<RenderedFrame> {
     let mut detector = Detector::new(&glove, DetectorConfig::default()).unwrap();
     (0..frames)
         .map(|i| {
-            let s = 0.4 * i as f64 / frames as f64;
-            let mut pose = start;
-            for (a, b) in pose.angles.iter_mut().zip(end.angles) {
-                *a = *a * (1.0 - s) + b * s;
-            }
+            let s = i as f64 / frames as f64;
+            let orientation =
+                UnitQuaternion::from_euler_angles(turn[0] * s, turn[1] * s, turn[2] * s) * back;
+            let angles =
+                std::array::from_fn(|k| START_SHAPES[0][k] * (1.0 - s) + START_SHAPES[1][k] * s);
+            let pose = Pose::new(Vector3::new(0.01, 0.07, 0.55), orientation, angles);
             let out = renderer
-                .render(&camera, &hand, &pose, &glove, &config, seed + i as u64)
+                .render(&camera, &hand, &pose, &glove, &config, i as u64)
                 .unwrap();
             let found = detector.detect(&out.image.view());
             let exact = out
@@ -65,7 +68,7 @@ fn mpjpe(frames: &[RenderedFrame], markers: MarkerModel, exact: bool) -> f64 {
         total += truth
             .iter()
             .zip(d.joints)
-            .map(|(t, p)| (t - nalgebra::Vector3::from(p)).norm())
+            .map(|(t, p)| (t - Vector3::from(p)).norm())
             .sum::<f64>();
     }
     total / (21 * frames.len()) as f64
@@ -74,18 +77,19 @@ fn mpjpe(frames: &[RenderedFrame], markers: MarkerModel, exact: bool) -> f64 {
 #[test]
 fn surface_markers_track_rendered_frames_far_better_than_markers_on_the_joints() {
     let hand = HandGeometry::default();
-    for seed in [3, 8] {
-        let frames = rendered_frames(seed, 8);
+    for turn in [[0.3, 0.0, 0.2], [-0.2, 0.4, 0.0]] {
+        let frames = rendered_frames(turn, 8);
         let surface = mpjpe(&frames, Glove::unique().marker_model(&hand, true), false);
         let joints = mpjpe(&frames, MarkerModel::on_joints(), false);
         let exact = mpjpe(&frames, MarkerModel::on_joints(), true);
         eprintln!(
-            "seed {seed}: surface markers {:.1} mm, markers on the joints {:.1} mm, exact {:.1} mm",
+            "turn {turn:?}: surface markers {:.1} mm, markers on the joints {:.1} mm, exact {:.1} mm",
             1e3 * surface,
             1e3 * joints,
             1e3 * exact
         );
-        assert!(surface < 0.5 * joints, "{surface} vs {joints}");
-        assert!(surface < 1.5 * exact + 0.003, "{surface} vs exact {exact}");
+        assert!(surface < 0.3 * joints, "{surface} vs {joints}");
+        // What is left is detection and the model's approximations: millimetres.
+        assert!(surface < exact + 0.004, "{surface} vs exact {exact}");
     }
 }

@@ -14,5 +14,5 @@ pub use joints::{
 };
 pub use kinematics::{Kinematics, SPARSE_COLUMNS, forward_kinematics};
 pub use markers::{GloveSurface, MarkerModel, MarkerPlacement};
-pub use occlusion::{visible_among, visible_points};
+pub use occlusion::{visible_among, visible_markers_among, visible_points};
 pub use pose::{ANGLES, ORIENTATION, Pose, PoseDelta};

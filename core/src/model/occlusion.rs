@@ -57,13 +57,47 @@ pub fn visible_among(
     points: &[Vector3<f64>; NUM_JOINTS],
     asked: &[bool; NUM_JOINTS],
 ) -> [bool; NUM_JOINTS] {
+    visible_from(hand, points, None, asked)
+}
+
+/// [`visible_among`] for markers at `markers` (where a
+/// [`MarkerModel`](super::MarkerModel) puts them) rather than at this
+/// module's own marker geometry: a marker off its joint is seen when no
+/// solid lies across the sight line to its point, and a disc on the back of
+/// the palm (a chain's base) only while the back faces the camera.
+pub fn visible_markers_among(
+    hand: &HandGeometry,
+    points: &[Vector3<f64>; NUM_JOINTS],
+    markers: &[Vector3<f64>; NUM_JOINTS],
+    asked: &[bool; NUM_JOINTS],
+) -> [bool; NUM_JOINTS] {
+    visible_from(hand, points, Some(markers), asked)
+}
+
+fn visible_from(
+    hand: &HandGeometry,
+    points: &[Vector3<f64>; NUM_JOINTS],
+    markers: Option<&[Vector3<f64>; NUM_JOINTS]>,
+    asked: &[bool; NUM_JOINTS],
+) -> [bool; NUM_JOINTS] {
     let hand_length = hand.hand_length();
     let palm = Palm::new(hand, points, hand_length);
     let mut visible = [false; NUM_JOINTS];
     for (j, seen) in visible.iter_mut().enumerate().filter(|(j, _)| asked[*j]) {
         let joint = Joint::ALL[j];
-        let Some(marker) = marker_point(joint, points, palm.as_ref(), hand_length) else {
-            continue;
+        let disc = joint.segment() == Some(0);
+        let (marker, on_palm) = match markers {
+            Some(m) if m[j] != points[j] => {
+                // The disc lies on the palm's back, which cannot hide it.
+                if disc && palm.as_ref().is_some_and(|p| p.n.dot(&m[j]) >= 0.0) {
+                    continue;
+                }
+                (m[j], disc)
+            }
+            _ => match marker_point(joint, points, palm.as_ref(), hand_length) {
+                Some(marker) => (marker, false),
+                None => continue,
+            },
         };
         if marker.z <= NEAR_PLANE {
             continue;
@@ -71,6 +105,7 @@ pub fn visible_among(
         let end = marker * (1.0 - SURFACE_MARGIN / marker.norm());
         let by_bone = bones().any(|(chain, k)| bone_hides(points, j, chain, k, &end, hand_length));
         let by_palm = joint != Joint::ThumbCmc
+            && !on_palm
             && palm
                 .as_ref()
                 .is_some_and(|p| p.crosses(&Vector3::zeros(), &end));
@@ -428,6 +463,47 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// The joints of shape `name` and where the unique glove's surface markers put their markers.
+    fn surface_markers(
+        hand: &HandGeometry,
+        rotation: Rotation3<f64>,
+        name: &str,
+    ) -> ([Vector3<f64>; NUM_JOINTS], [Vector3<f64>; NUM_JOINTS]) {
+        let pose = Pose::new(
+            Vector3::new(0.0, 0.08, 0.5),
+            UnitQuaternion::from_rotation_matrix(&rotation),
+            shape(name).unwrap(),
+        );
+        let mut kin = crate::model::Kinematics::default();
+        kin.update(hand, &pose);
+        crate::detect::Glove::unique()
+            .marker_model(hand, true)
+            .place(&mut kin);
+        (kin.points, kin.markers)
+    }
+
+    #[test]
+    fn surface_markers_of_an_open_hand_show_from_the_back_and_their_discs_hide_from_the_front() {
+        let hand = HandGeometry::default();
+        let all = [true; NUM_JOINTS];
+        let (points, markers) = surface_markers(&hand, back_view(), "open");
+        let visible = visible_markers_among(&hand, &points, &markers, &all);
+        assert!(hidden(&visible).is_empty(), "hides {:?}", hidden(&visible));
+        let front =
+            Rotation3::from_axis_angle(&Vector3::y_axis(), std::f64::consts::PI) * back_view();
+        let (points, markers) = surface_markers(&hand, front, "open");
+        let visible = visible_markers_among(&hand, &points, &markers, &all);
+        for f in Finger::ALL {
+            let disc = f.joints()[0];
+            assert!(!visible[disc.index()], "{} is hidden", disc.name());
+        }
+        assert!(
+            visible[Joint::IndexTip.index()],
+            "hides {:?}",
+            hidden(&visible)
+        );
     }
 
     #[test]

@@ -19,7 +19,7 @@ use crate::descriptor::{Descriptor, Params, Quality, Status};
 use crate::fit::{ALL_ACTIVE, FitConfig, FitResult, Fitter, Prior, Problem, Targets};
 use crate::model::{
     ANGLES, Finger, HandGeometry, Joint, Kinematics, MarkerModel, NUM_JOINTS, NUM_PARAMS, Pose,
-    forward_kinematics, visible_among,
+    forward_kinematics, visible_among, visible_markers_among,
 };
 use crate::sequence::{Label, Observation};
 
@@ -464,19 +464,15 @@ impl Tracker {
         if weight <= 0.0 || !unmarked.iter().any(|u| *u) {
             return;
         }
-        let contradictions = |hand: &HandGeometry, pose: &Pose, finger: Finger| {
+        let contradictions = |tracker: &Tracker, pose: &Pose, finger: Finger| {
             let mut asked = [false; NUM_JOINTS];
             for j in finger.joints() {
                 asked[j.index()] = unmarked[j.index()];
             }
-            let visible = visible_among(hand, &forward_kinematics(hand, pose), &asked);
+            let visible = tracker.visible_markers(pose, &asked);
             visible.iter().filter(|v| **v).count()
         };
-        let visible_now = visible_among(
-            &self.hand,
-            &forward_kinematics(&self.hand, &outcome.fit.pose),
-            &unmarked,
-        );
+        let visible_now = self.visible_markers(&outcome.fit.pose, &unmarked);
         for finger in Finger::ALL {
             let now = finger
                 .joints()
@@ -518,7 +514,7 @@ impl Tracker {
                 let fit = self.fit(&outcome.targets, Some(&held(curl)), &start);
                 outcome.iterations += fit.iterations;
                 outcome.refits += 1;
-                let s = score(&fit, contradictions(&self.hand, &fit.pose, finger));
+                let s = score(&fit, contradictions(self, &fit.pose, finger));
                 if s < best.0 {
                     best = (s, Some(fit));
                 }
@@ -528,6 +524,18 @@ impl Tracker {
                 (_, None) => self.hidden_tried[f] = (self.frames, hidden),
             }
         }
+    }
+
+    /// Which of the `asked` markers the camera would see at `pose`, at the
+    /// points the marker model puts them.
+    fn visible_markers(&self, pose: &Pose, asked: &[bool; NUM_JOINTS]) -> [bool; NUM_JOINTS] {
+        let mut kin = Kinematics::default();
+        kin.update(&self.hand, pose);
+        if self.markers.is_on_joints() {
+            return visible_among(&self.hand, &kin.points, asked);
+        }
+        self.markers.place(&mut kin);
+        visible_markers_among(&self.hand, &kin.points, &kin.markers, asked)
     }
 
     fn in_trouble(&self, outcome: &Outcome) -> bool {
