@@ -7,7 +7,7 @@
 #   joints          - the same detections, taken to lie on the joints
 #   exact           - the visible joints' own projections
 # Usage: scripts/images-accuracy.sh [SEED...]   (default seeds 901-904;
-# tune on others). FRAMES (default 150) sets the length of each sequence.
+# tune on others). FRAMES (default 300) sets the length of each sequence.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release --quiet
@@ -16,7 +16,7 @@ dir=$(mktemp -d)
 trap 'rm -rf "$dir"' EXIT
 seeds=("${@:-901 902 903 904}")
 seeds=(${seeds[@]})
-frames=${FRAMES:-150}
+frames=${FRAMES:-300}
 for s in "${seeds[@]}"; do
   $G synth --frames "$frames" --seed "$s" --images "$dir/frames-$s" -o "$dir/images-$s.json"
   python3 - "$dir/images-$s.json" "$dir/exact-$s.json" "$dir/joints-$s.json" gloves/unique.json <<'PY'
