@@ -200,6 +200,10 @@ impl MarkerModel {
         let p = kin.points;
         for (j, offset) in self.offsets.iter().enumerate() {
             let x = p[j];
+            if *offset == Offset::None {
+                kin.markers[j] = x;
+                continue;
+            }
             let to_camera = -x.try_normalize(1e-12).unwrap_or_else(Vector3::z);
             let view = |v: f64| if toward_camera { v } else { 0.0 };
             kin.markers[j] = match *offset {
