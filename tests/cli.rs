@@ -32,8 +32,10 @@ fn synth(dir: &Path, name: &str, extra: &[&str]) -> PathBuf {
 }
 
 /// Runs `track` on a sequence and parses its JSON Lines.
-fn track_descriptors(seq: &Path) -> Vec<serde_json::Value> {
-    let out = glovetrack(&["track", seq.to_str().unwrap()]);
+fn track_descriptors(seq: &Path, extra: &[&str]) -> Vec<serde_json::Value> {
+    let mut args = vec!["track", seq.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    let out = glovetrack(&args);
     assert!(
         out.status.success(),
         "{}",
@@ -50,7 +52,7 @@ fn track_descriptors(seq: &Path) -> Vec<serde_json::Value> {
 fn synth_then_track_prints_one_descriptor_per_frame_in_order() {
     let dir = tempfile::tempdir().unwrap();
     let seq = synth(dir.path(), "seq.json", &["--occlusion"]);
-    let lines = track_descriptors(&seq);
+    let lines = track_descriptors(&seq, &[]);
     assert_eq!(lines.len(), 60);
     for (i, d) in lines.iter().enumerate() {
         assert_eq!(d["frame"], i);
@@ -106,6 +108,35 @@ fn eval_scores_descriptors_written_by_track() {
         descriptors.to_str().unwrap(),
     ]);
     assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn track_smooth_scores_a_noisy_sequence_better_than_the_causal_track() {
+    let dir = tempfile::tempdir().unwrap();
+    let seq = synth(dir.path(), "seq.json", &["--noise", "2"]);
+    let mpjpe = |extra: &[&str]| {
+        let mut args = vec!["eval", seq.to_str().unwrap(), "--json"];
+        args.extend_from_slice(extra);
+        let out = glovetrack(&args);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        report["mpjpe_mm"].as_f64().unwrap()
+    };
+    let (causal, smoothed) = (mpjpe(&[]), mpjpe(&["--smooth"]));
+    assert!(
+        smoothed < causal,
+        "smoothed {smoothed} mm vs causal {causal} mm"
+    );
+    let lines = track_descriptors(&seq, &["--smooth"]);
+    assert_eq!(lines.len(), 60);
+    for (i, d) in lines.iter().enumerate() {
+        assert_eq!(d["frame"], i);
+        assert_eq!(d["joints"].as_array().unwrap().len(), 21);
+    }
 }
 
 /// Runs `track` on a broken copy of a good sequence and expects a one-line
@@ -327,7 +358,7 @@ fn synth_with_images_writes_png_frames_that_track_reads_back() {
     assert!(first.get("markers").is_none());
     assert!(!first["truth"]["visible"].as_array().unwrap().is_empty());
     assert!(frames.join("000003.png").exists());
-    let lines = track_descriptors(&seq);
+    let lines = track_descriptors(&seq, &[]);
     assert_eq!(lines.len(), 4);
     assert!(
         lines[0]["used"].as_array().unwrap().len() >= 5,

@@ -3,7 +3,10 @@
 use std::io::{BufWriter, IsTerminal, Write};
 use std::path::PathBuf;
 
-use glovetrack_core::Tracker;
+use glovetrack_core::track::track_smoothed;
+use glovetrack_core::{Descriptor, HandGeometry, Sequence, Tracker, TrackerConfig};
+
+use crate::io::FrameSources;
 
 use super::CliError;
 
@@ -14,21 +17,36 @@ pub struct TrackArgs {
     /// Tracker tuning as JSON (any subset of the tracker's configuration).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Track forward and backward in time and combine the passes: more
+    /// accurate for recorded sequences, at twice the CPU; output starts
+    /// once every frame is read.
+    #[arg(long)]
+    pub smooth: bool,
 }
 
 pub fn run(args: TrackArgs) -> Result<(), CliError> {
     let (seq, hand) = crate::io::read_sequence(&args.sequence)?;
     let config = crate::io::read_tracker_config(args.config.as_deref())?;
     let frames = crate::io::frame_sources(&seq, &args.sequence)?;
-    let mut tracker = Tracker::new(seq.camera.clone(), hand, config);
     let mut out = BufWriter::new(std::io::stdout().lock());
+    let write = |out: &mut BufWriter<_>, descriptor: &Descriptor| -> Result<(), CliError> {
+        serde_json::to_writer(&mut *out, descriptor).map_err(|e| CliError::Other(e.to_string()))?;
+        out.write_all(b"\n")?;
+        Ok(())
+    };
+    if args.smooth {
+        for descriptor in track_all(&seq, &frames, hand, config, true)? {
+            write(&mut out, &descriptor)?;
+        }
+        out.flush()?;
+        return Ok(());
+    }
+    let mut tracker = Tracker::new(seq.camera.clone(), hand, config);
     let progress = std::io::stderr().is_terminal();
     let total = seq.frames.len();
     for (i, frame) in seq.frames.iter().enumerate() {
         let observations = frames.observations(i, frame)?;
-        let descriptor = tracker.track(frame.t, &observations);
-        serde_json::to_writer(&mut out, &descriptor).map_err(|e| CliError::Other(e.to_string()))?;
-        out.write_all(b"\n")?;
+        write(&mut out, &tracker.track(frame.t, &observations))?;
         if progress && (i % 100 == 99 || i + 1 == total) {
             eprint!("\rframe {}/{total}", i + 1);
         }
@@ -38,4 +56,25 @@ pub fn run(args: TrackArgs) -> Result<(), CliError> {
     }
     out.flush()?;
     Ok(())
+}
+
+/// Tracks every frame of a sequence in memory, causally or smoothed.
+pub fn track_all(
+    seq: &Sequence,
+    frames: &FrameSources,
+    hand: HandGeometry,
+    config: TrackerConfig,
+    smooth: bool,
+) -> Result<Vec<Descriptor>, CliError> {
+    let observed = seq
+        .frames
+        .iter()
+        .enumerate()
+        .map(|(i, frame)| Ok((frame.t, frames.observations(i, frame)?)))
+        .collect::<Result<Vec<_>, CliError>>()?;
+    if smooth {
+        return Ok(track_smoothed(&seq.camera, &hand, &config, &observed));
+    }
+    let mut tracker = Tracker::new(seq.camera.clone(), hand, config);
+    Ok(observed.iter().map(|(t, o)| tracker.track(*t, o)).collect())
 }

@@ -3,12 +3,14 @@
 
 mod config;
 mod predict;
+mod smooth;
 mod start;
 
 pub use config::{
     CorrespondenceConfig, PredictionConfig, PredictionModel, StatusConfig, TrackerConfig,
 };
 pub use predict::Motion;
+pub use smooth::track_smoothed;
 pub use start::START_SHAPES;
 
 use nalgebra::{UnitQuaternion, Vector2, Vector3};

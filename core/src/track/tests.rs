@@ -231,3 +231,67 @@ fn the_first_frame_is_placed_from_scratch_in_any_orientation() {
     // A single view can leave a flat hand's tilt ambiguous; most are exact.
     assert!(good >= 9, "{good}/12 placed within 5 mm");
 }
+
+/// Mean MPJPE of descriptors against their truth poses, metres.
+fn mean_mpjpe(descriptors: &[Descriptor], hand: &HandGeometry, truth: &[Pose]) -> f64 {
+    descriptors
+        .iter()
+        .zip(truth)
+        .map(|(d, p)| mpjpe(d, hand, p))
+        .sum::<f64>()
+        / descriptors.len() as f64
+}
+
+#[test]
+fn smoothing_a_noisy_recording_beats_the_causal_track() {
+    let hand = HandGeometry::from_hand_length(0.18, Handedness::Right).unwrap();
+    let camera = Camera::vga();
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let truth: Vec<Pose> = (0..120).map(|i| path(i, 30.0)).collect();
+    let frames: Vec<(f64, Vec<Observation>)> = truth
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (i as f64 / 30.0, markers(&hand, &camera, p, 3.0, &mut rng)))
+        .collect();
+    let config = TrackerConfig::default();
+    let mut tracker = Tracker::new(camera.clone(), hand.clone(), config.clone());
+    let causal: Vec<Descriptor> = frames.iter().map(|(t, o)| tracker.track(*t, o)).collect();
+    let smoothed = track_smoothed(&camera, &hand, &config, &frames);
+    assert_eq!(smoothed.len(), frames.len());
+    for (i, d) in smoothed.iter().enumerate() {
+        assert_eq!((d.frame, d.t), (i as u64, frames[i].0));
+        assert!(
+            d.quality.rms_px > 0.0 && d.quality.rms_px < 10.0,
+            "{:?}",
+            d.quality
+        );
+    }
+    let (c, s) = (
+        mean_mpjpe(&causal, &hand, &truth),
+        mean_mpjpe(&smoothed, &hand, &truth),
+    );
+    assert!(s < 0.95 * c, "smoothed {s} m vs causal {c} m");
+}
+
+#[test]
+fn smoothing_keeps_the_pass_that_holds_the_hand_when_the_other_loses_it() {
+    let hand = HandGeometry::from_hand_length(0.18, Handedness::Right).unwrap();
+    let camera = Camera::vga();
+    let mut rng = ChaCha8Rng::seed_from_u64(22);
+    let truth: Vec<Pose> = (0..40).map(|i| path(i, 30.0)).collect();
+    let mut frames: Vec<(f64, Vec<Observation>)> = truth
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (i as f64 / 30.0, markers(&hand, &camera, p, 0.0, &mut rng)))
+        .collect();
+    // The last frames have no markers: the backward pass starts blind there.
+    for f in frames.iter_mut().skip(36) {
+        f.1.clear();
+    }
+    let smoothed = track_smoothed(&camera, &hand, &TrackerConfig::default(), &frames);
+    for (i, d) in smoothed.iter().enumerate().take(30) {
+        assert_eq!(d.status, Status::Tracking, "frame {i}");
+        assert!(mpjpe(d, &hand, &truth[i]) < 2e-3, "frame {i}");
+    }
+    assert_ne!(smoothed[39].status, Status::Tracking);
+}

@@ -1,0 +1,149 @@
+//! Offline tracking of a recorded sequence: every frame is known in advance,
+//! so the hand is tracked forward and backward in time and the two passes
+//! are combined per frame (a two-filter smoother).
+//!
+//! A causal pass's error is mostly its motion term's lag and the noise of
+//! its velocity estimate; the backward pass's comes from the frames after,
+//! so the two are largely independent and their mean is better than either.
+//! Streaming clients cannot wait for the future, so sessions stay causal.
+
+use nalgebra::Vector3;
+
+use super::{Tracker, TrackerConfig};
+use crate::camera::Camera;
+use crate::descriptor::{Descriptor, Params, Status};
+use crate::model::{HandGeometry, Joint, NUM_JOINTS, forward_kinematics};
+use crate::sequence::{Label, Observation};
+
+/// Passes whose points differ by more than this (mean, metres) are in
+/// different basins: the better one is kept rather than their mean.
+const MAX_DISAGREEMENT: f64 = 0.05;
+
+/// Tracks a whole sequence forward and backward and combines the passes.
+/// `frames` holds each frame's timestamp (increasing) and candidates.
+pub fn track_smoothed(
+    camera: &Camera,
+    hand: &HandGeometry,
+    config: &TrackerConfig,
+    frames: &[(f64, Vec<Observation>)],
+) -> Vec<Descriptor> {
+    let Some(last_t) = frames.last().map(|f| f.0) else {
+        return Vec::new();
+    };
+    let mut forward = Tracker::new(camera.clone(), hand.clone(), config.clone());
+    let ahead: Vec<Descriptor> = frames.iter().map(|(t, o)| forward.track(*t, o)).collect();
+    // Time reversed: t' = last − t increases through the reversed frames.
+    let mut backward = Tracker::new(camera.clone(), hand.clone(), config.clone());
+    let mut behind: Vec<Descriptor> = frames
+        .iter()
+        .rev()
+        .map(|(t, o)| backward.track(last_t - t, o))
+        .collect();
+    behind.reverse();
+    ahead
+        .into_iter()
+        .zip(behind)
+        .zip(frames)
+        .map(|((a, b), (_, observations))| combine(camera, hand, a, b, observations))
+        .collect()
+}
+
+/// One frame from its two passes: their mean when they agree, else the better.
+fn combine(
+    camera: &Camera,
+    hand: &HandGeometry,
+    ahead: Descriptor,
+    behind: Descriptor,
+    observations: &[Observation],
+) -> Descriptor {
+    let disagreement = mean_distance(&ahead.joints, &behind.joints);
+    let both_held = ahead.status != Status::Lost && behind.status != Status::Lost;
+    if !both_held || disagreement > MAX_DISAGREEMENT {
+        let mut kept = if rank(&behind) < rank(&ahead) {
+            Descriptor {
+                frame: ahead.frame,
+                t: ahead.t,
+                ..behind
+            }
+        } else {
+            ahead
+        };
+        kept.quality.deviation = disagreement;
+        return kept;
+    }
+    let (a, b) = (ahead.params.to_pose(), behind.params.to_pose());
+    let mean = a.retract(&(b.minus(&a) * 0.5));
+    let points = forward_kinematics(hand, &mean);
+    let projected = points.map(|p| camera.project(&p));
+    let mut out = ahead;
+    out.status = better(out.status, behind.status);
+    out.joints = points.map(|p| [p.x, p.y, p.z]);
+    out.projected = projected.map(|uv| [uv.x, uv.y]);
+    out.params = Params::from_pose(&mean);
+    out.quality.rms_px = rms_to_nearest(&out.used, &projected, observations);
+    out.quality.iterations += behind.quality.iterations;
+    out.quality.refits += behind.quality.refits;
+    // How far apart the passes were: what the smoothing had to reconcile.
+    out.quality.deviation = disagreement;
+    for (c, other) in out
+        .quality
+        .confidence
+        .iter_mut()
+        .zip(behind.quality.confidence)
+    {
+        *c = c.max(other);
+    }
+    out
+}
+
+/// Order of preference: status first, then marker RMS.
+fn rank(d: &Descriptor) -> (u8, f64) {
+    let status = match d.status {
+        Status::Tracking => 0,
+        Status::Uncertain => 1,
+        Status::Lost => 2,
+    };
+    (status, d.quality.rms_px)
+}
+
+fn better(a: Status, b: Status) -> Status {
+    match (a, b) {
+        (Status::Tracking, _) | (_, Status::Tracking) => Status::Tracking,
+        (Status::Uncertain, _) | (_, Status::Uncertain) => Status::Uncertain,
+        _ => Status::Lost,
+    }
+}
+
+fn mean_distance(a: &[[f64; 3]; NUM_JOINTS], b: &[[f64; 3]; NUM_JOINTS]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| (Vector3::from(*p) - Vector3::from(*q)).norm())
+        .sum::<f64>()
+        / NUM_JOINTS as f64
+}
+
+/// RMS pixel distance of each used point to its nearest candidate.
+fn rms_to_nearest(
+    used: &[Joint],
+    projected: &[nalgebra::Vector2<f64>; NUM_JOINTS],
+    observations: &[Observation],
+) -> f64 {
+    let mut sum = 0.0;
+    let mut n = 0;
+    for &joint in used {
+        let p = projected[joint.index()];
+        let nearest = observations
+            .iter()
+            .filter(|o| {
+                o.label == Label::Joint(joint)
+                    || joint.finger().is_some_and(|f| o.label == Label::Finger(f))
+            })
+            .map(|o| (nalgebra::Vector2::new(o.u, o.v) - p).norm_squared())
+            .fold(f64::INFINITY, f64::min);
+        if nearest.is_finite() {
+            sum += nearest;
+            n += 1;
+        }
+    }
+    if n == 0 { 0.0 } else { (sum / n as f64).sqrt() }
+}
