@@ -12,7 +12,7 @@ use nalgebra::Vector3;
 use super::{Tracker, TrackerConfig};
 use crate::camera::Camera;
 use crate::descriptor::{Descriptor, Params, Status};
-use crate::model::{HandGeometry, Joint, NUM_JOINTS, forward_kinematics};
+use crate::model::{HandGeometry, Joint, NUM_JOINTS, NUM_PARAMS, forward_kinematics};
 use crate::sequence::{Label, Observation};
 
 /// Passes whose points differ by more than this (mean, metres) are in
@@ -30,15 +30,18 @@ pub fn track_smoothed(
     let Some(last_t) = frames.last().map(|f| f.0) else {
         return Vec::new();
     };
-    let mut forward = Tracker::new(camera.clone(), hand.clone(), config.clone());
-    let ahead: Vec<Descriptor> = frames.iter().map(|(t, o)| forward.track(*t, o)).collect();
+    let pass = |times: &mut dyn Iterator<Item = (f64, &Vec<Observation>)>| {
+        let mut tracker = Tracker::new(camera.clone(), hand.clone(), config.clone());
+        times
+            .map(|(t, o)| {
+                let d = tracker.track(t, o);
+                (d, tracker.posterior_variance().copied())
+            })
+            .collect::<Vec<_>>()
+    };
+    let ahead = pass(&mut frames.iter().map(|(t, o)| (*t, o)));
     // Time reversed: t' = last − t increases through the reversed frames.
-    let mut backward = Tracker::new(camera.clone(), hand.clone(), config.clone());
-    let mut behind: Vec<Descriptor> = frames
-        .iter()
-        .rev()
-        .map(|(t, o)| backward.track(last_t - t, o))
-        .collect();
+    let mut behind = pass(&mut frames.iter().rev().map(|(t, o)| (last_t - t, o)));
     behind.reverse();
     ahead
         .into_iter()
@@ -48,12 +51,15 @@ pub fn track_smoothed(
         .collect()
 }
 
+/// One frame of one pass: its descriptor and posterior variance.
+type Pass = (Descriptor, Option<[f64; NUM_PARAMS]>);
+
 /// One frame from its two passes: their mean when they agree, else the better.
 fn combine(
     camera: &Camera,
     hand: &HandGeometry,
-    ahead: Descriptor,
-    behind: Descriptor,
+    (ahead, ahead_variance): Pass,
+    (behind, behind_variance): Pass,
     observations: &[Observation],
 ) -> Descriptor {
     let disagreement = mean_distance(&ahead.joints, &behind.joints);
@@ -72,7 +78,16 @@ fn combine(
         return kept;
     }
     let (a, b) = (ahead.params.to_pose(), behind.params.to_pose());
-    let mean = a.retract(&(b.minus(&a) * 0.5));
+    // Equal shares: the passes' posterior variances describe their
+    // noise but not their lag, and weighing by them measured worse. A pass
+    // on its first frame (no motion term yet, so no variance) counts nothing.
+    let share = match (ahead_variance, behind_variance) {
+        (Some(_), Some(_)) | (None, None) => 0.5,
+        (None, Some(_)) => 1.0,
+        (Some(_), None) => 0.0,
+    };
+    let step = b.minus(&a) * share;
+    let mean = a.retract(&step);
     let points = forward_kinematics(hand, &mean);
     let projected = points.map(|p| camera.project(&p));
     let mut out = ahead;
