@@ -2,7 +2,8 @@
 # Accuracy on synthetic sequences shaped like the held-out sets of the core
 # issue: another person's proportions (reference joints), VGA and 720p
 # cameras, right and left hands, occlusion; 2 px noise with spurious
-# candidates and fast motion; a hand known only by its length.
+# candidates and fast motion; a hand known only by its length. Each case is
+# scored causally (as sessions and `track` run) and smoothed (`track --smooth`).
 # Usage: scripts/accuracy.sh [SEED...]   (default seeds 901-904; tune on others)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -16,6 +17,7 @@ for s in "${seeds[@]}"; do
   $G synth --frames 300 --seed "$s" --occlusion --proportion-jitter 0.05 -o "$dir/exact-right-vga-$s.json"
   $G synth --frames 300 --seed "$s" --occlusion --proportion-jitter 0.05 --hand left --camera hd720 -o "$dir/exact-left-hd720-$s.json"
   $G synth --frames 300 --seed "$s" --noise 2 --spurious 0.5 --motion fast --proportion-jitter 0.05 -o "$dir/noisy-fast-$s.json"
+  $G synth --frames 300 --seed "$s" --noise 2 --spurious 0.5 --motion fast --proportion-jitter 0.05 --hand left --camera hd720 -o "$dir/noisy-fast-left-hd720-$s.json"
   $G synth --frames 300 --seed "$s" --noise 2 --spurious 0.5 --motion fast --occlusion --proportion-jitter 0.05 -o "$dir/occluded-noisy-fast-$s.json"
   # The same hand described only by its length: the tracker assumes default proportions.
   python3 - "$dir/exact-right-vga-$s.json" "$dir/length-only-$s.json" <<'PY'
@@ -27,6 +29,7 @@ seq["hand"] = {"handedness": seq["hand"].get("handedness", "right"), "hand_lengt
 json.dump(seq, open(sys.argv[2], "w"))
 PY
 done
-for case in exact-right-vga exact-left-hd720 noisy-fast occluded-noisy-fast length-only; do
-  echo "$case: $($G eval "$dir/$case"-*.json | tail -n 1)"
+for case in exact-right-vga exact-left-hd720 noisy-fast noisy-fast-left-hd720 occluded-noisy-fast length-only; do
+  echo "$case: $($G eval "$dir/$case"-[0-9]*.json | tail -n 1)"
+  echo "$case, smoothed: $($G eval --smooth "$dir/$case"-[0-9]*.json | tail -n 1)"
 done
