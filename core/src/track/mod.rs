@@ -10,7 +10,7 @@ pub use config::{
     CorrespondenceConfig, PredictionConfig, PredictionModel, StatusConfig, TrackerConfig,
 };
 pub use predict::Motion;
-pub use smooth::track_smoothed;
+pub use smooth::{PassFrame, combine_passes, reversed_time, track_smoothed};
 pub use start::START_SHAPES;
 
 use nalgebra::{UnitQuaternion, Vector2, Vector3};

@@ -35,14 +35,54 @@ pub fn track_smoothed(
         times
             .map(|(t, o)| {
                 let d = tracker.track(t, o);
-                (d, tracker.posterior_variance().copied())
+                PassFrame::after(&tracker, d)
             })
             .collect::<Vec<_>>()
     };
     let ahead = pass(&mut frames.iter().map(|(t, o)| (*t, o)));
-    // Time reversed: t' = last − t increases through the reversed frames.
-    let mut behind = pass(&mut frames.iter().rev().map(|(t, o)| (last_t - t, o)));
+    let mut behind = pass(
+        &mut frames
+            .iter()
+            .rev()
+            .map(|(t, o)| (reversed_time(last_t, *t), o)),
+    );
     behind.reverse();
+    combine_passes(camera, hand, ahead, behind, frames)
+}
+
+/// The time a backward pass gives a frame at `t` of a sequence ending at
+/// `last_t`: it increases through the reversed frames.
+pub fn reversed_time(last_t: f64, t: f64) -> f64 {
+    last_t - t
+}
+
+/// One frame of one pass: its descriptor and the tracker's posterior variance.
+#[derive(Clone, Debug)]
+pub struct PassFrame {
+    pub descriptor: Descriptor,
+    pub variance: Option<[f64; NUM_PARAMS]>,
+}
+
+impl PassFrame {
+    /// The frame `tracker` has just produced `descriptor` for.
+    pub fn after(tracker: &Tracker, descriptor: Descriptor) -> PassFrame {
+        PassFrame {
+            descriptor,
+            variance: tracker.posterior_variance().copied(),
+        }
+    }
+}
+
+/// Combines a forward and a backward pass, both given in frame order, over
+/// the frames they tracked. The descriptors keep the forward pass's frame
+/// numbers and timestamps.
+pub fn combine_passes(
+    camera: &Camera,
+    hand: &HandGeometry,
+    ahead: Vec<PassFrame>,
+    behind: Vec<PassFrame>,
+    frames: &[(f64, Vec<Observation>)],
+) -> Vec<Descriptor> {
     ahead
         .into_iter()
         .zip(behind)
@@ -51,15 +91,18 @@ pub fn track_smoothed(
         .collect()
 }
 
-/// One frame of one pass: its descriptor and posterior variance.
-type Pass = (Descriptor, Option<[f64; NUM_PARAMS]>);
-
 /// One frame from its two passes: their mean when they agree, else the better.
 fn combine(
     camera: &Camera,
     hand: &HandGeometry,
-    (ahead, ahead_variance): Pass,
-    (behind, behind_variance): Pass,
+    PassFrame {
+        descriptor: ahead,
+        variance: ahead_variance,
+    }: PassFrame,
+    PassFrame {
+        descriptor: behind,
+        variance: behind_variance,
+    }: PassFrame,
     observations: &[Observation],
 ) -> Descriptor {
     let disagreement = mean_distance(&ahead.joints, &behind.joints);
