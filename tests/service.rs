@@ -273,6 +273,93 @@ fn the_checked_in_openapi_document_is_what_the_code_generates() {
 }
 
 #[tokio::test]
+async fn the_page_is_served_with_its_hooks_and_its_assets_with_their_media_types() {
+    let app = spawn_app().await;
+    let page = app.http.get(app.url("/")).send().await.unwrap();
+    assert_eq!(page.status(), 200);
+    assert_eq!(page.headers()["content-type"], "text/html; charset=utf-8");
+    let policy = page.headers()["content-security-policy"].to_str().unwrap();
+    assert!(
+        policy.contains("default-src 'self'"),
+        "the page may load nothing from another host: {policy}"
+    );
+    let html = page.text().await.unwrap();
+    for hook in [r#"id="status""#, r#"id="frames""#] {
+        assert!(html.contains(hook), "the page lacks {hook}");
+    }
+    for (path, media_type, sample) in [
+        (
+            "/web/app.js",
+            "text/javascript; charset=utf-8",
+            "new WebSocket(",
+        ),
+        ("/web/style.css", "text/css; charset=utf-8", "#status"),
+    ] {
+        assert!(html.contains(path), "the page does not load {path}");
+        let asset = app.http.get(app.url(path)).send().await.unwrap();
+        assert_eq!(asset.status(), 200, "{path}");
+        assert_eq!(asset.headers()["content-type"], media_type, "{path}");
+        assert!(asset.text().await.unwrap().contains(sample), "{path}");
+    }
+    let missing = app
+        .http
+        .get(app.url("/web/nothing.js"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(missing.status(), 404);
+    app.shutdown().await;
+}
+
+#[tokio::test]
+async fn the_demo_sequence_is_a_valid_sequence_the_tracker_follows() {
+    let app = spawn_app().await;
+    let r = app
+        .http
+        .get(app.url("/v1/demo/sequence"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200);
+    let sequence: glovetrack::core::Sequence = r.json().await.unwrap();
+    sequence.validate().unwrap();
+    assert_eq!(sequence.frames.len(), glovetrack::server::demo::DEMO_FRAMES);
+    let r = app
+        .http
+        .post(app.url("/v1/sequences"))
+        .json(&sequence)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 202);
+    let job = r.json::<Value>().await.unwrap()["job"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    assert_eq!(wait_for_job(&app, &job).await["state"], "done");
+    let lines = app
+        .http
+        .get(app.url(&format!("/v1/jobs/{job}/descriptors")))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    let tracking = lines
+        .lines()
+        .map(|l| serde_json::from_str::<Value>(l).unwrap())
+        .filter(|d| d["status"] == "tracking")
+        .count();
+    assert!(
+        tracking * 10 >= sequence.frames.len() * 9,
+        "the demo should show tracking: {tracking} of {} frames",
+        sequence.frames.len()
+    );
+    app.shutdown().await;
+}
+
+#[tokio::test]
 async fn a_session_is_created_fed_over_rest_shown_and_deleted() {
     let app = spawn_app().await;
     let settings = json!({"camera": Camera::vga(), "hand": {"hand_length": 0.19}});

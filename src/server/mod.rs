@@ -27,6 +27,7 @@ use tower_http::trace::TraceLayer;
 use utoipa_swagger_ui::SwaggerUi;
 
 pub mod configuration;
+pub mod demo;
 pub mod error;
 pub mod extract;
 pub mod images;

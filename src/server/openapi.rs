@@ -15,7 +15,8 @@ use super::error::Problem;
     tags(
         (name = "sessions", description = "Live tracking: one session per camera and hand"),
         (name = "jobs", description = "Whole sequences fitted in the background"),
-        (name = "operations", description = "Health and metrics")))]
+        (name = "operations", description = "Health and metrics"),
+        (name = "demo", description = "A built-in synthetic sequence, as the web page at `/` plays it")))]
 struct ApiDoc;
 
 /// The base document the routes add their paths to.

@@ -1,6 +1,7 @@
 //! The routes of INTERFACES §4, collected with their OpenAPI descriptions.
 
 use axum::extract::DefaultBodyLimit;
+use axum::routing::get;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
@@ -11,6 +12,7 @@ mod frames;
 mod health;
 mod jobs;
 mod sessions;
+mod web;
 
 /// Every route with its per-route body limit.
 pub fn router(config: &ServerConfig) -> OpenApiRouter<AppState> {
@@ -28,8 +30,14 @@ pub fn router(config: &ServerConfig) -> OpenApiRouter<AppState> {
     let operations = OpenApiRouter::new()
         .routes(routes!(health::get_healthz))
         .routes(routes!(health::get_metrics));
+    let page = OpenApiRouter::new()
+        .route("/", get(web::get_index))
+        .route("/web/app.js", get(web::get_app_js))
+        .route("/web/style.css", get(web::get_style_css))
+        .routes(routes!(web::get_demo_sequence));
     OpenApiRouter::with_openapi(openapi::base())
         .merge(small)
         .merge(uploads)
         .merge(operations)
+        .merge(page)
 }
