@@ -44,7 +44,7 @@
     settings: $('webcam-settings'), preset: $('camera-preset'),
     playback: $('playback'), job: $('job'), jobLabel: $('job-label'), jobProgress: $('job-progress'),
     player: $('player'), play: $('play-button'), scrubber: $('scrubber'), position: $('position'),
-    message: $('message'), dropZone: $('drop-zone'),
+    message: $('message'), dropZone: $('drop-zone'), truthLegend: $('truth-legend'),
     anglePickers: [$('angle-0'), $('angle-1'), $('angle-2')],
   };
 
@@ -138,7 +138,7 @@
 
   // The orbit camera looks at `target` (camera frame, metres: x right, y down,
   // z forward) from `distance`, turned by `yaw` about the vertical and `pitch`.
-  const ORBIT_HOME = { yaw: -0.75, pitch: 0.38, distance: 0.62 };
+  const ORBIT_HOME = { yaw: -0.5, pitch: 0.36, distance: 0.52 };
   const orbit = { ...ORBIT_HOME, target: [0, 0, 0.5] };
 
   function project(p, focal, width, height) {
@@ -166,13 +166,14 @@
   function draw3d() {
     const { context, width, height } = fitCanvas(ui.view3d);
     context.clearRect(0, 0, width, height);
-    const focal = 0.9 * Math.min(width, height);
+    const focal = 0.7 * Math.min(width, height);
     const at = (p) => project(p, focal, width, height);
     const d = view.descriptor;
     const joints = d && d.joints.every(finite) ? d.joints : null;
     if (joints) {
-      // Follow the hand smoothly so orbiting stays centred on it.
-      const centre = [0, 1, 2].map((k) => joints.reduce((s, p) => s + p[k], 0) / joints.length);
+      // Follow the hand smoothly; the pivot sits a little towards the camera
+      // so both stay in view.
+      const centre = [0, 1, 2].map((k) => (0.85 * joints.reduce((s, p) => s + p[k], 0)) / joints.length);
       for (let k = 0; k < 3; k++) orbit.target[k] += (centre[k] - orbit.target[k]) * 0.15;
     }
 
@@ -190,11 +191,11 @@
     // The tracking camera: its centre and frustum up to beyond the hand.
     const camera = view.camera;
     if (camera) {
-      const depth = Math.max(0.15, orbit.target[2] + 0.12);
+      const depth = Math.max(0.15, orbit.target[2]);
       const corner = (u, v, z) => [((u - camera.cx) / camera.fx) * z, ((v - camera.cy) / camera.fy) * z, z];
       const corners = [[0, 0], [camera.width, 0], [camera.width, camera.height], [0, camera.height]];
       const far = corners.map(([u, v]) => at(corner(u, v, depth)));
-      const near = corners.map(([u, v]) => at(corner(u, v, 0.04)));
+      const near = corners.map(([u, v]) => at(corner(u, v, 0.05)));
       const centre = at([0, 0, 0]);
       context.strokeStyle = 'rgba(79, 179, 255, 0.45)';
       context.lineWidth = 1;
@@ -220,7 +221,9 @@
       }
     }
 
-    if (view.truth && view.truth.every(finite)) drawSkeleton(context, view.truth.map(at), null, true);
+    const truth = view.truth && view.truth.every(finite) ? view.truth : null;
+    ui.truthLegend.hidden = !truth;
+    if (truth) drawSkeleton(context, truth.map(at), null, true);
     if (!joints) {
       context.fillStyle = '#8a96a3';
       context.font = '15px system-ui, sans-serif';
@@ -379,24 +382,10 @@
       }
       context.globalAlpha = 1;
     }
-    if (view.markers) {
-      context.lineWidth = 2 * px;
-      for (const m of view.markers) {
-        if (!Number.isFinite(m.x) || !Number.isFinite(m.y)) continue;
-        const joint = JOINT_INDEX.get(m.joint);
-        const finger = joint !== undefined ? fingerOf(joint) : FINGERS.indexOf(m.finger);
-        context.strokeStyle = '#ffffff';
-        context.fillStyle = finger >= 0 ? FINGER_COLOURS[finger] : '#e6ebf0';
-        context.beginPath();
-        context.arc(m.x, m.y, 5 * px, 0, 2 * Math.PI);
-        context.fill();
-        context.stroke();
-      }
-    }
     if (d && projected) {
-      context.strokeStyle = '#ff5d5d';
-      context.lineWidth = 2.5 * px;
-      const r = 6 * px;
+      context.strokeStyle = 'rgba(255, 93, 93, 0.9)';
+      context.lineWidth = 1.8 * px;
+      const r = 4 * px;
       for (const name of d.missing || []) {
         const p = projected[JOINT_INDEX.get(name)];
         if (!finite(p)) continue;
@@ -405,6 +394,20 @@
         context.lineTo(p[0] + r, p[1] + r);
         context.moveTo(p[0] + r, p[1] - r);
         context.lineTo(p[0] - r, p[1] + r);
+        context.stroke();
+      }
+    }
+    if (view.markers) {
+      context.lineWidth = 1.5 * px;
+      for (const m of view.markers) {
+        if (!Number.isFinite(m.x) || !Number.isFinite(m.y)) continue;
+        const joint = JOINT_INDEX.get(m.joint);
+        const finger = joint !== undefined ? fingerOf(joint) : FINGERS.indexOf(m.finger);
+        context.strokeStyle = '#ffffff';
+        context.fillStyle = finger >= 0 ? FINGER_COLOURS[finger] : '#e6ebf0';
+        context.beginPath();
+        context.arc(m.x, m.y, 4 * px, 0, 2 * Math.PI);
+        context.fill();
         context.stroke();
       }
     }
@@ -421,7 +424,7 @@
   function drawPlot() {
     const { context, width, height } = fitCanvas(ui.plot);
     context.clearRect(0, 0, width, height);
-    const left = 34, right = width - 6, top = 6, bottom = height - 16;
+    const left = 30, right = width - 4, top = 6, bottom = height - 16;
     const series = view.series;
     const end = view.seriesEnd;
     const tEnd = end >= 0 ? series[end].t : 0;
@@ -451,8 +454,10 @@
     }
     for (let s = 0; s <= PLOT_SECONDS; s++) {
       context.fillStyle = '#8a96a3';
-      context.fillText(s === PLOT_SECONDS ? 'now' : `-${PLOT_SECONDS - s}s`, x(tEnd - PLOT_SECONDS + s) - 10, height - 3);
+      context.textAlign = s === PLOT_SECONDS ? 'right' : 'center';
+      context.fillText(s === PLOT_SECONDS ? 'now' : `−${PLOT_SECONDS - s} s`, x(tEnd - PLOT_SECONDS + s), height - 3);
     }
+    context.textAlign = 'start';
     context.lineWidth = 2;
     names.forEach((name, k) => {
       context.strokeStyle = PLOT_COLOURS[k];
