@@ -40,7 +40,7 @@
     status: $('status'), frames: $('frames'), rms: $('rms'), iterations: $('iterations'),
     fps: $('fps'), latency: $('latency'), used: $('used'), dropped: $('dropped'),
     view3d: $('view3d'), overlay: $('overlay'), plot: $('plot'),
-    demo: $('demo-button'), webcam: $('webcam-button'), fileInput: $('file-input'), stop: $('stop-button'),
+    demo: $('demo-button'), webcam: $('webcam-button'), open: $('open-button'), fileInput: $('file-input'), stop: $('stop-button'),
     settings: $('webcam-settings'), preset: $('camera-preset'),
     playback: $('playback'), job: $('job'), jobLabel: $('job-label'), jobProgress: $('job-progress'),
     player: $('player'), play: $('play-button'), scrubber: $('scrubber'), position: $('position'),
@@ -174,7 +174,15 @@
       // Follow the hand smoothly; the pivot sits a little towards the camera
       // so both stay in view.
       const centre = [0, 1, 2].map((k) => (0.85 * joints.reduce((s, p) => s + p[k], 0)) / joints.length);
-      for (let k = 0; k < 3; k++) orbit.target[k] += (centre[k] - orbit.target[k]) * 0.15;
+      let gap = 0;
+      for (let k = 0; k < 3; k++) {
+        orbit.target[k] += (centre[k] - orbit.target[k]) * 0.15;
+        gap = Math.max(gap, Math.abs(centre[k] - orbit.target[k]));
+      }
+      // Still gliding (a paused playback gets no new frames to redraw on);
+      // close enough snaps, so the same frame always draws the same.
+      if (gap > 0.0005) requestDraw();
+      else orbit.target = centre;
     }
 
     // Floor grid below the hand, for depth.
@@ -770,6 +778,7 @@
 
   // ---- uploaded sequences ---------------------------------------------------------
 
+  ui.open.addEventListener('click', () => ui.fileInput.click());
   ui.fileInput.addEventListener('change', () => {
     if (ui.fileInput.files.length) openFiles([...ui.fileInput.files]);
     ui.fileInput.value = '';
@@ -835,7 +844,15 @@
         for (const path of named) body.append(path, imageFor(path), baseName(path));
         contentType = null;
       }
-      const run = { stop: () => { run.stopped = true; cancelAnimationFrame(run.frame); for (const url of run.urls) URL.revokeObjectURL(url); }, urls: [] };
+      const run = {
+        urls: [],
+        stop: () => {
+          run.stopped = true;
+          cancelAnimationFrame(run.frame);
+          if (run.keys) window.removeEventListener('keydown', run.keys);
+          for (const url of run.urls) URL.revokeObjectURL(url);
+        },
+      };
       source = run;
       resetViews(sequence.camera);
       ui.playback.hidden = false;
@@ -934,6 +951,17 @@
       }
     };
     ui.play.onclick = () => { if (!run.stopped) setPlaying(!playing); };
+    // Space plays or pauses, the arrow keys step one frame.
+    run.keys = (e) => {
+      if (run.stopped || e.target.closest('input, select, textarea, button')) return;
+      if (e.key === ' ') setPlaying(!playing);
+      else if (e.key === 'ArrowLeft' || e.key === 'ArrowRight') {
+        setPlaying(false);
+        show(Math.min(last, Math.max(0, index + (e.key === 'ArrowLeft' ? -1 : 1))));
+      } else return;
+      e.preventDefault();
+    };
+    window.addEventListener('keydown', run.keys);
     ui.scrubber.oninput = () => {
       if (run.stopped) return;
       setPlaying(false);

@@ -159,6 +159,24 @@ test('a dropped sequence file is uploaded as a job and played back with the scru
   });
   assert.match(await text(page, '#position'), /^45 \/ 90 · 1\.4\d s$/);
   assert.equal(await text(page, '#play-button'), 'Play');
+  await page.locator('body').click({ position: { x: 5, y: 790 } });
+  await page.keyboard.press('ArrowRight');
+  assert.match(await text(page, '#position'), /^46 \/ 90 /, 'the arrow keys step frames');
+  // Orbit by dragging; a double-click returns to the same picture.
+  const view3d = page.locator('#view3d');
+  await page.waitForTimeout(800);
+  const home = await view3d.screenshot();
+  const box = await view3d.boundingBox();
+  await page.mouse.move(box.x + box.width / 2, box.y + box.height / 2);
+  await page.mouse.down();
+  await page.mouse.move(box.x + box.width / 2 + 120, box.y + box.height / 2 + 40, { steps: 5 });
+  await page.mouse.up();
+  await page.mouse.wheel(0, -300);
+  const turned = await view3d.screenshot();
+  assert.ok(!turned.equals(home), 'dragging and the wheel move the view');
+  await view3d.dblclick();
+  await page.waitForTimeout(200);
+  assert.ok((await view3d.screenshot()).equals(home), 'a double-click resets the view');
   await page.screenshot({ path: join(shots, 'playback.png') });
   assert.deepEqual(problems, []);
   await page.close();
