@@ -155,12 +155,33 @@
     return [width / 2 + (focal * x1) / depth, height / 2 + (focal * y2) / depth, depth];
   }
 
-  function line3(context, a, b) {
+  // Drawing primitives shared by the views (points are [x, y, ...] or null).
+  function segment(context, a, b) {
     if (!a || !b) return;
     context.beginPath();
     context.moveTo(a[0], a[1]);
     context.lineTo(b[0], b[1]);
     context.stroke();
+  }
+
+  function polygonPath(context, points) {
+    context.beginPath();
+    points.forEach((p, k) => (k ? context.lineTo(p[0], p[1]) : context.moveTo(p[0], p[1])));
+    context.closePath();
+  }
+
+  function disc(context, p, radius) {
+    context.beginPath();
+    context.arc(p[0], p[1], radius, 0, 2 * Math.PI);
+    context.fill();
+  }
+
+  function placeholder(context, text, width, height, size) {
+    context.fillStyle = '#8a96a3';
+    context.font = `${size}px system-ui, sans-serif`;
+    context.textAlign = 'center';
+    context.fillText(text, width / 2, height / 2);
+    context.textAlign = 'start';
   }
 
   function draw3d() {
@@ -192,8 +213,8 @@
     const step = 0.05, reach = 0.35;
     const gx = Math.round(orbit.target[0] / step) * step, gz = Math.round(orbit.target[2] / step) * step;
     for (let k = -reach; k <= reach + 1e-9; k += step) {
-      line3(context, at([gx + k, floor, gz - reach]), at([gx + k, floor, gz + reach]));
-      line3(context, at([gx - reach, floor, gz + k]), at([gx + reach, floor, gz + k]));
+      segment(context, at([gx + k, floor, gz - reach]), at([gx + k, floor, gz + reach]));
+      segment(context, at([gx - reach, floor, gz + k]), at([gx + reach, floor, gz + k]));
     }
 
     // The tracking camera: its centre and frustum up to beyond the hand.
@@ -208,19 +229,18 @@
       context.strokeStyle = 'rgba(79, 179, 255, 0.45)';
       context.lineWidth = 1;
       for (let k = 0; k < 4; k++) {
-        line3(context, centre, far[k]);
-        line3(context, far[k], far[(k + 1) % 4]);
-        line3(context, near[k], near[(k + 1) % 4]);
+        segment(context, centre, far[k]);
+        segment(context, far[k], far[(k + 1) % 4]);
+        segment(context, near[k], near[(k + 1) % 4]);
       }
       if (near.every(Boolean)) {
         context.fillStyle = 'rgba(79, 179, 255, 0.25)';
-        context.beginPath();
-        near.forEach((p, k) => (k ? context.lineTo(p[0], p[1]) : context.moveTo(p[0], p[1])));
+        polygonPath(context, near);
         context.fill();
         // The image's top edge, so "up" in the picture is readable.
         context.strokeStyle = 'rgba(79, 179, 255, 0.95)';
         context.lineWidth = 2;
-        line3(context, near[0], near[1]);
+        segment(context, near[0], near[1]);
       }
       if (centre) {
         context.fillStyle = '#8fd0ff';
@@ -233,11 +253,7 @@
     ui.truthLegend.hidden = !truth;
     if (truth) drawSkeleton(context, truth.map(at), null, true);
     if (!joints) {
-      context.fillStyle = '#8a96a3';
-      context.font = '15px system-ui, sans-serif';
-      context.textAlign = 'center';
-      context.fillText('Start the demo, a webcam or drop a sequence file', width / 2, height / 2);
-      context.textAlign = 'start';
+      placeholder(context, 'Start the demo, a webcam or drop a sequence file', width, height, 15);
       return;
     }
     context.globalAlpha = d.status === 'lost' ? 0.4 : 1;
@@ -253,9 +269,7 @@
       context.fillStyle = 'rgba(230, 235, 240, 0.12)';
       context.strokeStyle = 'rgba(230, 235, 240, 0.35)';
       context.lineWidth = 1;
-      context.beginPath();
-      palm.forEach((p, k) => (k ? context.lineTo(p[0], p[1]) : context.moveTo(p[0], p[1])));
-      context.closePath();
+      polygonPath(context, palm);
       context.fill();
       context.stroke();
     }
@@ -270,25 +284,23 @@
       context.setLineDash([4, 4]);
       context.strokeStyle = 'rgba(230, 235, 240, 0.55)';
       context.lineWidth = 1.2;
-      for (const [a, b] of bones) line3(context, a, b);
+      for (const [a, b] of bones) segment(context, a, b);
       context.setLineDash([]);
       return;
     }
     for (const [a, b, finger, depth] of bones) {
       context.strokeStyle = FINGER_COLOURS[finger];
       context.lineWidth = Math.min(12, Math.max(2, (focal * 0.007) / depth));
-      line3(context, a, b);
+      segment(context, a, b);
     }
-    const order = points.map((p, i) => i).filter((i) => points[i]).sort((i, j) => points[j][2] - points[i][2]);
+    const order = points.map((_, i) => i).filter((i) => points[i]).sort((i, j) => points[j][2] - points[i][2]);
     for (const i of order) {
       const p = points[i];
       const radius = Math.min(10, Math.max(2.5, (focal * 0.0065) / p[2]));
       context.fillStyle = confidenceColour(confidence ? confidence[i] : 0);
       context.strokeStyle = '#0f1317';
       context.lineWidth = 1.5;
-      context.beginPath();
-      context.arc(p[0], p[1], radius, 0, 2 * Math.PI);
-      context.fill();
+      disc(context, p, radius);
       context.stroke();
     }
   }
@@ -344,11 +356,7 @@
     context.fillRect(0, 0, width, height);
     const camera = view.camera;
     if (!camera) {
-      context.fillStyle = '#8a96a3';
-      context.font = '13px system-ui, sans-serif';
-      context.textAlign = 'center';
-      context.fillText('camera image and markers', width / 2, height / 2);
-      context.textAlign = 'start';
+      placeholder(context, 'camera image and markers', width, height, 13);
       return;
     }
     const scale = Math.min(width / camera.width, height / camera.height);
@@ -376,18 +384,10 @@
         const a = projected[PARENT[i]], b = projected[i];
         if (!finite(a) || !finite(b)) continue;
         context.strokeStyle = FINGER_COLOURS[fingerOf(i)];
-        context.beginPath();
-        context.moveTo(a[0], a[1]);
-        context.lineTo(b[0], b[1]);
-        context.stroke();
+        segment(context, a, b);
       }
       context.fillStyle = '#4fb3ff';
-      for (const p of projected) {
-        if (!finite(p)) continue;
-        context.beginPath();
-        context.arc(p[0], p[1], 3 * px, 0, 2 * Math.PI);
-        context.fill();
-      }
+      for (const p of projected) if (finite(p)) disc(context, p, 3 * px);
       context.globalAlpha = 1;
     }
     if (d && projected) {
@@ -413,9 +413,7 @@
         const finger = joint !== undefined ? fingerOf(joint) : FINGERS.indexOf(m.finger);
         context.strokeStyle = '#ffffff';
         context.fillStyle = finger >= 0 ? FINGER_COLOURS[finger] : '#e6ebf0';
-        context.beginPath();
-        context.arc(m.x, m.y, 4 * px, 0, 2 * Math.PI);
-        context.fill();
+        disc(context, [m.x, m.y], 4 * px);
         context.stroke();
       }
     }
