@@ -177,6 +177,19 @@ test('a dropped sequence file is uploaded as a job and played back with the scru
   await view3d.dblclick();
   await page.waitForTimeout(200);
   assert.ok((await view3d.screenshot()).equals(home), 'a double-click resets the view');
+  // Two fingers spreading zoom in (real touch events through the DevTools protocol).
+  const touch = await page.context().newCDPSession(page);
+  await touch.send('Emulation.setTouchEmulationEnabled', { enabled: true, maxTouchPoints: 2 });
+  const [cx, cy] = [box.x + box.width / 2, box.y + box.height / 2];
+  const fingers = (spread) => [{ x: cx - spread, y: cy, id: 1 }, { x: cx + spread, y: cy, id: 2 }];
+  await touch.send('Input.dispatchTouchEvent', { type: 'touchStart', touchPoints: fingers(40) });
+  for (const spread of [60, 90, 130]) {
+    await touch.send('Input.dispatchTouchEvent', { type: 'touchMove', touchPoints: fingers(spread) });
+  }
+  await touch.send('Input.dispatchTouchEvent', { type: 'touchEnd', touchPoints: [] });
+  await page.waitForTimeout(200);
+  const pinched = await view3d.screenshot({ path: join(shots, 'pinched.png') });
+  assert.ok(!pinched.equals(home), 'a pinch zooms the view');
   await page.screenshot({ path: join(shots, 'playback.png') });
   assert.deepEqual(problems, []);
   await page.close();
