@@ -423,8 +423,14 @@
   // ---- panel -----------------------------------------------------------------
 
   for (const [k, picker] of ui.anglePickers.entries()) {
-    for (const name of ANGLES) picker.add(new Option(name.replaceAll('_', ' '), name, false, name === DEFAULT_PLOTTED[k]));
+    for (const name of ANGLES) picker.add(new Option(angleLabel(name), name, false, name === DEFAULT_PLOTTED[k]));
     picker.addEventListener('change', requestDraw);
+  }
+
+  // `thumb_cmc_abduction` → `thumb CMC abd.`
+  function angleLabel(name) {
+    const [finger, joint, kind] = name.split('_');
+    return `${finger} ${joint.toUpperCase()} ${kind === 'flexion' ? 'flex.' : 'abd.'}`;
   }
 
   function drawPlot() {

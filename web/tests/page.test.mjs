@@ -114,7 +114,7 @@ async function pixelSpread(png) {
   }
 }
 
-test('the demo streams through a session until the hand is tracked and drawn', async () => {
+test('the demo streams through a session until the hand is tracked and drawn', async (t) => {
   const { page, problems } = await openPage('/');
   const empty = await pixelSpread(await page.locator('#view3d').screenshot());
   await page.goto(`${base}/?demo=1`);
@@ -131,6 +131,9 @@ test('the demo streams through a session until the hand is tracked and drawn', a
   const rms = Number(await text(page, '#rms'));
   assert.ok(rms >= 0 && rms < 3, `RMS ${rms} px`);
   assert.match(await text(page, '#latency'), /^\d+(\.\d)?$/, 'a round trip is shown');
+  // Figures for the record, not targets.
+  t.diagnostic(`demo: ${await text(page, '#frames')} descriptors, ${await text(page, '#fps')} frames/s, `
+    + `round trip ${await text(page, '#latency')} ms, RMS ${rms} px`);
   assert.deepEqual(problems, []);
   await page.close();
 });
