@@ -925,6 +925,8 @@
       view.markers = frames[i] ? frames[i].markers || null : null;
       view.truth = frames[i] && frames[i].truth ? frames[i].truth.joints : null;
       view.image = imageOf(i);
+      // Load a few frames ahead so playing does not flash empty frames.
+      for (let k = i + 1; k <= Math.min(last, i + 3); k++) imageOf(k);
       ui.scrubber.value = String(i);
       ui.position.textContent = `${i + 1} / ${descriptors.length} · ${d.t.toFixed(2)} s`;
       showQuality(d, playing ? rate : NaN, NaN);
