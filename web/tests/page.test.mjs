@@ -198,6 +198,33 @@ test('a dropped sequence file is uploaded as a job and played back with the scru
   await page.close();
 });
 
+// Drops files given as {name, text} on the page.
+async function dropFiles(page, files) {
+  await page.evaluate((list) => {
+    const transfer = new DataTransfer();
+    for (const file of list) transfer.items.add(new File([file.text], file.name, { type: 'application/json' }));
+    document.body.dispatchEvent(new DragEvent('drop', { bubbles: true, cancelable: true, dataTransfer: transfer }));
+  }, files);
+}
+
+test('a dropped file that is not a valid sequence gets a clear message', async () => {
+  const { page, problems } = await openPage('/');
+  const message = page.locator('#message');
+  await dropFiles(page, [{ name: 'broken.json', text: '{"camera": ' }]);
+  await message.waitFor({ state: 'visible' });
+  assert.match(await message.textContent(), /^broken\.json is not JSON: /);
+  await dropFiles(page, [{ name: 'notes.json', text: '{"title": "no frames"}' }]);
+  await page.waitForFunction(() => document.querySelector('#message').textContent.includes('notes.json'));
+  assert.match(await message.textContent(), /not a sequence file/);
+  // Well-formed but invalid: the service's problem detail is shown.
+  const camera = { fx: -525, fy: 525, cx: 319.5, cy: 239.5, width: 640, height: 480 };
+  await dropFiles(page, [{ name: 'bad-camera.json', text: JSON.stringify({ camera, frames: [{ t: 0, markers: [] }] }) }]);
+  await page.waitForFunction(() => /camera: fx must be/.test(document.querySelector('#message').textContent));
+  assert.equal(await text(page, '#status'), 'idle');
+  assert.deepEqual(problems.filter((p) => !p.includes('422')), [], 'only the refused upload is reported');
+  await page.close();
+});
+
 test('a dropped sequence of image frames is uploaded with its images and shows them', async () => {
   const folder = join(scratch, 'images');
   const sequencePath = join(folder, 'images.json');
