@@ -39,6 +39,7 @@
   const ui = {
     status: $('status'), frames: $('frames'), rms: $('rms'), iterations: $('iterations'),
     fps: $('fps'), latency: $('latency'), used: $('used'), dropped: $('dropped'),
+    confidence: $('confidence'), truthError: $('truth-error'), frame: $('frame'),
     view3d: $('view3d'), overlay: $('overlay'), plot: $('plot'),
     demo: $('demo-button'), webcam: $('webcam-button'), open: $('open-button'), fileInput: $('file-input'), stop: $('stop-button'),
     settings: $('webcam-settings'), preset: $('camera-preset'),
@@ -501,6 +502,16 @@
     ui.used.textContent = `${used} / ${used + missing}`;
     ui.fps.textContent = Number.isFinite(fps) ? fps.toFixed(0) : '–';
     ui.latency.textContent = Number.isFinite(latency) ? latency.toFixed(1) : '–';
+    const confidence = Array.isArray(q.confidence) ? q.confidence.filter(Number.isFinite) : [];
+    ui.confidence.textContent = confidence.length
+      ? `${Math.round((100 * confidence.reduce((a, b) => a + b, 0)) / confidence.length)} %` : '–';
+    ui.frame.textContent = Number.isFinite(d.frame) ? String(d.frame) : '–';
+    const truth = view.truth;
+    const paired = truth && d.joints.every(finite) && truth.every(finite) && truth.length === d.joints.length;
+    ui.truthError.textContent = paired
+      ? ((1000 * d.joints.reduce((sum, p, i) => sum + Math.hypot(p[0] - truth[i][0], p[1] - truth[i][1], p[2] - truth[i][2]), 0))
+        / d.joints.length).toFixed(1)
+      : '–';
   }
 
   function resetViews(camera) {
@@ -508,7 +519,9 @@
     Object.assign(live, { received: 0, dropped: 0, arrivals: [], latencies: [] });
     ui.frames.textContent = '0';
     ui.dropped.textContent = '0';
-    for (const element of [ui.rms, ui.iterations, ui.fps, ui.latency, ui.used]) element.textContent = '–';
+    for (const element of [ui.rms, ui.iterations, ui.fps, ui.latency, ui.used, ui.confidence, ui.truthError, ui.frame]) {
+      element.textContent = '–';
+    }
     requestDraw();
   }
 

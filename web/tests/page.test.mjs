@@ -131,9 +131,10 @@ test('the demo streams through a session until the hand is tracked and drawn', a
   const rms = Number(await text(page, '#rms'));
   assert.ok(rms >= 0 && rms < 3, `RMS ${rms} px`);
   assert.match(await text(page, '#latency'), /^\d+(\.\d)?$/, 'a round trip is shown');
+  assert.match(await text(page, '#truth-error'), /^\d+\.\d$/, 'the demo has truth to compare with');
   // Figures for the record, not targets.
   t.diagnostic(`demo: ${await text(page, '#frames')} descriptors, ${await text(page, '#fps')} frames/s, `
-    + `round trip ${await text(page, '#latency')} ms, RMS ${rms} px`);
+    + `round trip ${await text(page, '#latency')} ms, RMS ${rms} px, ${await text(page, '#truth-error')} mm off truth`);
   assert.deepEqual(problems, []);
   await page.close();
 });
