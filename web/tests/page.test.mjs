@@ -122,19 +122,22 @@ test('the demo streams through a session until the hand is tracked and drawn', a
     () => Number(document.querySelector('#frames').textContent) >= 60
       && document.querySelector('#status').textContent === 'tracking',
     null, { timeout: 30_000 });
+  // Read the panel before screenshots stall the page.
+  const panel = await page.evaluate(() => Object.fromEntries(['frames', 'fps', 'latency', 'rms', 'truth-error']
+    .map((id) => [id, document.getElementById(id).textContent])));
+  const rms = Number(panel.rms);
+  assert.ok(rms >= 0 && rms < 3, `RMS ${panel.rms} px`);
+  assert.match(panel.latency, /^\d+(\.\d)?$/, 'a round trip is shown');
+  assert.match(panel['truth-error'], /^\d+\.\d$/, 'the demo has truth to compare with');
+  // Figures for the record, not targets.
+  t.diagnostic(`demo: ${panel.frames} descriptors, ${panel.fps} frames/s, round trip ${panel.latency} ms, `
+    + `RMS ${panel.rms} px, ${panel['truth-error']} mm off truth`);
   const screenshot = await page.screenshot({ path: join(shots, 'demo.png') });
   const whole = await pixelSpread(screenshot);
   const hand = await pixelSpread(await page.locator('#view3d').screenshot({ path: join(shots, 'demo-3d.png') }));
   assert.ok(whole.deviation > 12, `the page looks blank: luminance deviation ${whole.deviation.toFixed(1)}`);
   assert.ok(hand.coloured > 5 * empty.coloured && hand.coloured > 0.002,
     `no hand in the 3D view: ${(hand.coloured * 100).toFixed(2)} % coloured pixels, ${(empty.coloured * 100).toFixed(2)} % before`);
-  const rms = Number(await text(page, '#rms'));
-  assert.ok(rms >= 0 && rms < 3, `RMS ${rms} px`);
-  assert.match(await text(page, '#latency'), /^\d+(\.\d)?$/, 'a round trip is shown');
-  assert.match(await text(page, '#truth-error'), /^\d+\.\d$/, 'the demo has truth to compare with');
-  // Figures for the record, not targets.
-  t.diagnostic(`demo: ${await text(page, '#frames')} descriptors, ${await text(page, '#fps')} frames/s, `
-    + `round trip ${await text(page, '#latency')} ms, RMS ${rms} px, ${await text(page, '#truth-error')} mm off truth`);
   assert.deepEqual(problems, []);
   await page.close();
 });
