@@ -997,6 +997,8 @@
     ui.playback.hidden = true;
   });
   window.addEventListener('resize', requestDraw);
+  // Leaving the page ends its session rather than leaving it to expire.
+  window.addEventListener('pagehide', stopSource);
   requestDraw();
   if (new URLSearchParams(location.search).get('demo') === '1') startDemo();
 })();

@@ -83,6 +83,12 @@ async function openPage(path) {
 
 const text = (page, selector) => page.locator(selector).textContent();
 
+// Sessions the service holds now, from /metrics.
+async function sessionCount() {
+  const metrics = await (await fetch(`${base}/metrics`)).text();
+  return Number(/^glovetrack_sessions (\d+)/m.exec(metrics)[1]);
+}
+
 // Spread of an image's pixels, computed by the browser's own PNG decoder on a
 // blank page: `deviation` of luminance, and the share of strongly coloured
 // pixels (bones and joints; the empty page is greys and one blue).
@@ -139,7 +145,12 @@ test('the demo streams through a session until the hand is tracked and drawn', a
   assert.ok(hand.coloured > 5 * empty.coloured && hand.coloured > 0.002,
     `no hand in the 3D view: ${(hand.coloured * 100).toFixed(2)} % coloured pixels, ${(empty.coloured * 100).toFixed(2)} % before`);
   assert.deepEqual(problems, []);
-  await page.close();
+  assert.equal(await sessionCount(), 1);
+  await page.close({ runBeforeUnload: true });
+  for (let attempt = 0; (await sessionCount()) !== 0; attempt++) {
+    assert.ok(attempt < 50, 'leaving the page deletes its session');
+    await new Promise((r) => setTimeout(r, 100));
+  }
 });
 
 test('a dropped sequence file is uploaded as a job and played back with the scrubber', async () => {
