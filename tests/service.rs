@@ -1142,6 +1142,93 @@ async fn a_job_a_stream_the_command_line_and_direct_tracking_give_identical_join
     app.shutdown().await;
 }
 
+/// Uploads a sequence as a job (with `query`), waits, and returns its descriptors.
+async fn job_descriptors(app: &TestApp, sequence: &str, query: &str) -> Vec<Value> {
+    let r = app
+        .http
+        .post(app.url(&format!("/v1/sequences{query}")))
+        .header("content-type", "application/json")
+        .body(sequence.to_string())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 202);
+    let job = r.json::<Value>().await.unwrap()["job"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let status = wait_for_job(app, &job).await;
+    assert_eq!(status["state"], "done", "{status}");
+    assert_eq!(status["frames_done"], status["frames"], "{status}");
+    app.http
+        .get(app.url(&format!("/v1/jobs/{job}/descriptors")))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+#[tokio::test]
+async fn a_smoothed_job_gives_the_joints_of_track_smooth() {
+    let app = spawn_app().await;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("noisy.json");
+    let run = |args: &[&str]| {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_glovetrack"))
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        out.stdout
+    };
+    let p = path.to_str().unwrap();
+    run(&[
+        "synth", "--frames", "40", "--noise", "2", "--seed", "5", "-o", p,
+    ]);
+    let sequence = std::fs::read_to_string(&path).unwrap();
+    let smoothed = job_descriptors(&app, &sequence, "?smooth=true").await;
+    let causal = job_descriptors(&app, &sequence, "").await;
+    let from_cli: Vec<Value> = String::from_utf8(run(&["track", "--smooth", p]))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!((smoothed.len(), causal.len(), from_cli.len()), (40, 40, 40));
+    for (i, (job, cli)) in smoothed.iter().zip(&from_cli).enumerate() {
+        assert_eq!(job["frame"], i);
+        assert_eq!(job["joints"], cli["joints"], "frame {i}");
+    }
+    assert!(
+        smoothed
+            .iter()
+            .zip(&causal)
+            .any(|(s, c)| s["joints"] != c["joints"]),
+        "smoothing changed nothing"
+    );
+    assert_problem(
+        app.http
+            .post(app.url("/v1/sequences?smooth=maybe"))
+            .header("content-type", "application/json")
+            .body(sequence)
+            .send()
+            .await
+            .unwrap(),
+        400,
+        "smooth",
+    )
+    .await;
+    app.shutdown().await;
+}
+
 #[tokio::test]
 async fn a_multipart_upload_runs_with_marker_and_image_frames() {
     let app = spawn_app().await;

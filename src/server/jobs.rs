@@ -7,7 +7,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
-use glovetrack_core::{Camera, HandGeometry, Observation, Tracker, TrackerConfig};
+use glovetrack_core::track::{PassFrame, combine_passes, reversed_time};
+use glovetrack_core::{Camera, Descriptor, HandGeometry, Observation, Tracker, TrackerConfig};
 use serde::Serialize;
 use utoipa::ToSchema;
 
@@ -50,18 +51,23 @@ pub struct JobInput {
     pub camera: Camera,
     pub hand: HandGeometry,
     pub frames: Vec<(f64, Vec<Observation>)>,
+    /// Track forward and backward and combine the passes (offline smoothing).
+    pub smooth: bool,
 }
 
 /// One uploaded sequence being fitted.
 pub struct Job {
     pub id: String,
     frames: usize,
+    /// Frame fits the job needs: one per frame, two when smoothed.
+    work: usize,
     cancelled: AtomicBool,
     progress: Mutex<Progress>,
 }
 
 struct Progress {
     state: JobState,
+    /// Frame fits done, of [`Job::work`].
     done: usize,
     /// Descriptors so far, one JSON document per line.
     lines: Vec<u8>,
@@ -79,13 +85,13 @@ impl Job {
         JobStatus {
             id: self.id.clone(),
             state: p.state,
-            progress: if self.frames == 0 {
+            progress: if self.work == 0 {
                 1.0
             } else {
-                p.done as f64 / self.frames as f64
+                p.done as f64 / self.work as f64
             },
             frames: self.frames,
-            frames_done: p.done,
+            frames_done: p.done * self.frames / self.work.max(1),
             error: p.error.clone(),
         }
     }
@@ -129,8 +135,80 @@ impl Job {
 
 /// The state a job carries from one step to the next.
 struct Run {
+    camera: Camera,
+    hand: HandGeometry,
     tracker: Tracker,
-    frames: std::vec::IntoIter<(f64, Vec<Observation>)>,
+    frames: Vec<(f64, Vec<Observation>)>,
+    /// Frame fits done so far: the forward pass, then (smoothed) the backward one.
+    next: usize,
+    /// When smoothed, the passes so far; `None` for a causal job.
+    passes: Option<Passes>,
+}
+
+struct Passes {
+    ahead: Vec<PassFrame>,
+    behind: Vec<PassFrame>,
+}
+
+impl Run {
+    fn work(&self) -> usize {
+        self.frames.len() * if self.passes.is_some() { 2 } else { 1 }
+    }
+
+    /// Fits the next frame of the current pass; a causal job's descriptor
+    /// is ready at once and returned.
+    fn fit_next(&mut self) -> Result<Option<Descriptor>, ApiError> {
+        let n = self.frames.len();
+        let k = self.next;
+        self.next += 1;
+        let Some(passes) = &mut self.passes else {
+            let (t, observations) = &self.frames[k];
+            return fit_frame(&mut self.tracker, *t, observations, FrameSource::Job).map(Some);
+        };
+        if k == n {
+            // The backward pass starts with no motion known.
+            self.tracker = Tracker::new(
+                self.camera.clone(),
+                self.hand.clone(),
+                TrackerConfig::default(),
+            );
+        }
+        let (pass, index, t) = if k < n {
+            (&mut passes.ahead, k, self.frames[k].0)
+        } else {
+            let i = 2 * n - 1 - k;
+            let last_t = self.frames[n - 1].0;
+            (
+                &mut passes.behind,
+                i,
+                reversed_time(last_t, self.frames[i].0),
+            )
+        };
+        let d = fit_frame(
+            &mut self.tracker,
+            t,
+            &self.frames[index].1,
+            FrameSource::Job,
+        )?;
+        pass.push(PassFrame::after(&self.tracker, d));
+        Ok(None)
+    }
+
+    /// The smoothed descriptors, once both passes are done.
+    fn combined(&mut self) -> Vec<Descriptor> {
+        let Some(Passes { ahead, mut behind }) = self.passes.take() else {
+            return Vec::new();
+        };
+        behind.reverse();
+        combine_passes(&self.camera, &self.hand, ahead, behind, &self.frames)
+    }
+}
+
+fn append_line(job: &Job, descriptor: &Descriptor) -> Result<(), ApiError> {
+    let mut line = serde_json::to_vec(descriptor).map_err(|e| ApiError::Internal(e.to_string()))?;
+    line.push(b'\n');
+    lock(&job.progress).lines.extend_from_slice(&line);
+    Ok(())
 }
 
 fn step(job: Arc<Job>, mut run: Run, lane: Arc<Lane>) {
@@ -138,23 +216,25 @@ fn step(job: Arc<Job>, mut run: Run, lane: Arc<Lane>) {
         return;
     }
     lock(&job.progress).state = JobState::Running;
+    let work = run.work();
     for _ in 0..FRAMES_PER_STEP {
-        let Some((t, observations)) = run.frames.next() else {
+        if run.next == work {
             break;
-        };
-        let line = fit_frame(&mut run.tracker, t, &observations, FrameSource::Job)
-            .and_then(|d| serde_json::to_vec(&d).map_err(|e| ApiError::Internal(e.to_string())));
-        match line {
-            Ok(mut line) => {
-                line.push(b'\n');
-                let mut p = lock(&job.progress);
-                p.lines.extend_from_slice(&line);
-                p.done += 1;
-            }
-            Err(e) => return job.finish(JobState::Failed, Some(e.to_string())),
         }
+        let written = run
+            .fit_next()
+            .and_then(|d| d.map_or(Ok(()), |d| append_line(&job, &d)));
+        if let Err(e) = written {
+            return job.finish(JobState::Failed, Some(e.to_string()));
+        }
+        lock(&job.progress).done += 1;
     }
-    if run.frames.len() == 0 {
+    if run.next == work {
+        for d in run.combined() {
+            if let Err(e) = append_line(&job, &d) {
+                return job.finish(JobState::Failed, Some(e.to_string()));
+            }
+        }
         return job.finish(JobState::Done, None);
     }
     let next_job = job.clone();
@@ -204,9 +284,25 @@ impl JobRegistry {
             }
         }
         let id = uuid::Uuid::new_v4().simple().to_string();
+        let run = Run {
+            tracker: Tracker::new(
+                input.camera.clone(),
+                input.hand.clone(),
+                TrackerConfig::default(),
+            ),
+            camera: input.camera,
+            hand: input.hand,
+            passes: input.smooth.then(|| Passes {
+                ahead: Vec::with_capacity(input.frames.len()),
+                behind: Vec::with_capacity(input.frames.len()),
+            }),
+            frames: input.frames,
+            next: 0,
+        };
         let job = Arc::new(Job {
             id: id.clone(),
-            frames: input.frames.len(),
+            frames: run.frames.len(),
+            work: run.work(),
             cancelled: AtomicBool::new(false),
             progress: Mutex::new(Progress {
                 state: JobState::Queued,
@@ -216,10 +312,6 @@ impl JobRegistry {
                 finished: None,
             }),
         });
-        let run = Run {
-            tracker: Tracker::new(input.camera, input.hand, TrackerConfig::default()),
-            frames: input.frames.into_iter(),
-        };
         let lane = pool.lane(1);
         let (first_job, first_lane) = (job.clone(), lane.clone());
         lane.submit(

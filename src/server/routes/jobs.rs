@@ -3,12 +3,12 @@
 use std::collections::HashMap;
 
 use axum::Json;
-use axum::extract::{FromRequest, Multipart, Path, Request, State};
+use axum::extract::{FromRequest, Multipart, Path, Query, Request, State};
 use axum::http::{StatusCode, header};
 use axum::response::IntoResponse;
 use glovetrack_core::Sequence;
 use serde::{Deserialize, Serialize};
-use utoipa::ToSchema;
+use utoipa::{IntoParams, ToSchema};
 
 use crate::server::AppState;
 use crate::server::error::{ApiError, Problem};
@@ -33,8 +33,18 @@ pub struct SequenceUpload {
     sequence: String,
 }
 
+/// Options of an upload.
+#[derive(Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct SequenceOptions {
+    /// Track forward and backward in time and combine the passes: more
+    /// accurate for recordings, at twice the fitting time. Default false.
+    #[serde(default)]
+    pub smooth: bool,
+}
+
 /// Upload a sequence (JSON, or multipart with a `sequence` part and image parts) to be fitted as a job.
-#[utoipa::path(post, path = "/v1/sequences", tag = "jobs",
+#[utoipa::path(post, path = "/v1/sequences", tag = "jobs", params(SequenceOptions),
     request_body(description = "A sequence file as JSON, or `multipart/form-data` with a `sequence` part and one part \
         per image, named as the sequence's `image` fields refer to them.",
         content((SequenceDoc = "application/json"), (SequenceUpload = "multipart/form-data"))),
@@ -50,6 +60,7 @@ pub struct SequenceUpload {
             headers(("Retry-After" = u32, description = "Seconds to wait")))))]
 pub async fn create_sequence_job(
     State(app): State<AppState>,
+    Query(options): Query<SequenceOptions>,
     request: Request,
 ) -> Result<impl IntoResponse, ApiError> {
     let media = media_type(request.headers());
@@ -65,7 +76,7 @@ pub async fn create_sequence_job(
             "a sequence is application/json or multipart/form-data, not {media:?}"
         )));
     };
-    let input = job_input(sequence, &parts, &app)?;
+    let input = job_input(sequence, &parts, &app, options.smooth)?;
     let job = app.jobs.start(input, &app.pool)?;
     let location = format!("/v1/jobs/{}", job.id);
     Ok((
@@ -120,6 +131,7 @@ fn job_input(
     sequence: Sequence,
     parts: &HashMap<String, Vec<u8>>,
     app: &AppState,
+    smooth: bool,
 ) -> Result<JobInput, ApiError> {
     use base64::Engine;
     let hand = sequence.validate()?;
@@ -162,6 +174,7 @@ fn job_input(
         camera: sequence.camera,
         hand,
         frames,
+        smooth,
     })
 }
 
