@@ -8,6 +8,8 @@
 
 use std::io::Cursor;
 
+use axum::body::Bytes;
+
 use glovetrack_core::detect::{Detector, DetectorConfig, Glove};
 use glovetrack_core::sequence::GloveSpec;
 use glovetrack_core::{Camera, Observation};
@@ -67,6 +69,55 @@ pub fn parse_rgba(bytes: &[u8]) -> Result<(f64, ImageFrame<'_>), ApiError> {
     ))
 }
 
+/// An image frame owned for its trip to a fitting worker: slices of the
+/// message it came in, not copies.
+pub enum OwnedImage {
+    Encoded(Bytes),
+    Rgba {
+        width: u32,
+        height: u32,
+        pixels: Bytes,
+    },
+}
+
+impl OwnedImage {
+    pub fn view(&self) -> ImageFrame<'_> {
+        match self {
+            OwnedImage::Encoded(bytes) => ImageFrame::Encoded(bytes),
+            OwnedImage::Rgba {
+                width,
+                height,
+                pixels,
+            } => ImageFrame::Rgba {
+                width: *width,
+                height: *height,
+                pixels,
+            },
+        }
+    }
+
+    /// A binary message: raw RGBA with its own timestamp, or PNG/JPEG
+    /// (which carries none: `None`).
+    pub fn from_message(bytes: Bytes) -> Result<(Option<f64>, OwnedImage), ApiError> {
+        if !is_rgba(&bytes) {
+            return Ok((None, OwnedImage::Encoded(bytes)));
+        }
+        let (t, width, height) = match parse_rgba(&bytes)? {
+            (t, ImageFrame::Rgba { width, height, .. }) => (t, width, height),
+            (t, ImageFrame::Encoded(_)) => return Ok((Some(t), OwnedImage::Encoded(bytes))),
+        };
+        let pixels = bytes.slice(RGBA_HEADER_LEN..);
+        Ok((
+            Some(t),
+            OwnedImage::Rgba {
+                width,
+                height,
+                pixels,
+            },
+        ))
+    }
+}
+
 /// Whether bytes look like a raw RGBA frame rather than PNG or JPEG.
 pub fn is_rgba(bytes: &[u8]) -> bool {
     bytes.starts_with(RGBA_MAGIC)
@@ -102,6 +153,17 @@ pub fn detect_markers(
     image: &ImageFrame<'_>,
     max_pixels: u64,
 ) -> Result<Vec<Observation>, ApiError> {
+    check_size(camera, image, max_pixels)?;
+    decode_and_detect(detector, image)
+}
+
+/// Checks the size an image claims against the pixel limit and the camera,
+/// reading only its header: cheap enough for the request's own task.
+pub fn check_size(
+    camera: &Camera,
+    image: &ImageFrame<'_>,
+    max_pixels: u64,
+) -> Result<(), ApiError> {
     let (width, height) = dimensions(image)?;
     if width as u64 * height as u64 > max_pixels {
         return Err(ApiError::TooLarge(format!(
@@ -114,6 +176,16 @@ pub fn detect_markers(
             camera.width, camera.height
         )));
     }
+    Ok(())
+}
+
+/// Decodes an image already checked by [`check_size`] and finds its markers:
+/// the CPU-heavy part, for a fitting worker.
+pub fn decode_and_detect(
+    detector: &mut Detector,
+    image: &ImageFrame<'_>,
+) -> Result<Vec<Observation>, ApiError> {
+    let (width, height) = dimensions(image)?;
     let limit = SizeLimit {
         max_width: width,
         max_height: height,

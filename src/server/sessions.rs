@@ -7,11 +7,13 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
+use base64::Engine;
 use glovetrack_core::sequence::{GloveSpec, HandSpec};
-use glovetrack_core::{Camera, Descriptor, Observation, Tracker, TrackerConfig};
+use glovetrack_core::{Camera, Descriptor, Frame, Observation, Tracker, TrackerConfig};
 use serde::{Deserialize, Serialize};
 
 use super::error::ApiError;
+use super::images::{self, ImageFrame, OwnedImage};
 use super::workers::{Lane, Overflow, SubmitError, WorkerPool};
 
 /// What a session is created from: `{camera, hand?, glove?}`.
@@ -68,6 +70,14 @@ struct Progress {
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     // Fits run under catch_unwind, so a poisoned lock holds consistent data.
     m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// What a queued frame brings to its worker.
+pub enum FrameInput {
+    /// Marker candidates, ready to fit.
+    Markers(Vec<Observation>),
+    /// An image whose markers the worker detects first.
+    Image(OwnedImage),
 }
 
 /// Runs one fit, turning a panic in the tracker into an error and resetting
@@ -133,13 +143,14 @@ impl Session {
         })
     }
 
-    /// Queues the fit of one frame. `deliver` gets the result on a worker
-    /// thread, in frame order. Returns how many older pending frames were
-    /// dropped to make room (only with [`Overflow::DropOldest`]).
+    /// Queues the fit of one frame (and the detection of its markers when it
+    /// is an image). `deliver` gets the result on a worker thread, in frame
+    /// order. Returns how many older pending frames were dropped to make room
+    /// (only with [`Overflow::DropOldest`]).
     pub fn submit(
         self: &Arc<Self>,
         t: f64,
-        observations: Vec<Observation>,
+        input: FrameInput,
         overflow: Overflow,
         source: FrameSource,
         deliver: impl FnOnce(Result<Descriptor, ApiError>) + Send + 'static,
@@ -155,7 +166,13 @@ impl Session {
         }
         let session = self.clone();
         let work = Box::new(move || {
-            let result = fit_frame(&mut lock(&session.tracker), t, &observations, source);
+            let result = match input {
+                FrameInput::Markers(observations) => Ok(observations),
+                FrameInput::Image(image) => session.detect(&image.view()),
+            }
+            .and_then(|observations| {
+                fit_frame(&mut lock(&session.tracker), t, &observations, source)
+            });
             if let Ok(d) = &result {
                 lock(&session.progress).last_descriptor = Some(d.clone());
             }
@@ -180,18 +197,58 @@ impl Session {
         &self.settings.camera
     }
 
-    /// The marker candidates of an image frame, with this session's glove.
-    pub fn detect(
-        &self,
-        image: &super::images::ImageFrame<'_>,
-        max_pixels: u64,
-    ) -> Result<Vec<glovetrack_core::Observation>, ApiError> {
+    /// The marker candidates of an image frame (its size already checked),
+    /// with this session's glove.
+    fn detect(&self, image: &ImageFrame<'_>) -> Result<Vec<Observation>, ApiError> {
+        let start = Instant::now();
         let mut slot = lock(&self.detector);
         let detector = match &mut *slot {
             Some(d) => d,
-            empty => empty.insert(super::images::detector_for(&self.settings.glove)?),
+            empty => empty.insert(images::detector_for(&self.settings.glove)?),
         };
-        super::images::detect_markers(self.camera(), detector, image, max_pixels)
+        let found = images::decode_and_detect(detector, image);
+        metrics::histogram!("glovetrack_detect_seconds").record(start.elapsed().as_secs_f64());
+        found
+    }
+
+    /// What a JSON frame brings: its markers, or a base64 image checked
+    /// against the limits and left for the worker to detect in. `hint` ends
+    /// the error of a frame that has neither.
+    pub fn frame_input(
+        &self,
+        frame: &Frame,
+        max_pixels: u64,
+        hint: &str,
+    ) -> Result<(f64, FrameInput), ApiError> {
+        frame.validate(self.camera(), None)?;
+        if frame.markers.is_some() {
+            return Ok((frame.t, FrameInput::Markers(frame.observations())));
+        }
+        let Some(encoded) = &frame.image_base64 else {
+            return Err(ApiError::Invalid(format!(
+                "image: a live frame carries markers or image_base64; {hint}"
+            )));
+        };
+        let bytes = base64::engine::general_purpose::STANDARD
+            .decode(encoded)
+            .map_err(|e| ApiError::Malformed(format!("image_base64: {e}")))?;
+        self.image_input(frame.t, OwnedImage::Encoded(bytes.into()), max_pixels)
+    }
+
+    /// An image frame at `t`, checked against the limits, for the worker.
+    pub fn image_input(
+        &self,
+        t: f64,
+        image: OwnedImage,
+        max_pixels: u64,
+    ) -> Result<(f64, FrameInput), ApiError> {
+        if !t.is_finite() {
+            return Err(ApiError::Invalid(
+                "t: must be a finite number of seconds".into(),
+            ));
+        }
+        images::check_size(self.camera(), &image.view(), max_pixels)?;
+        Ok((t, FrameInput::Image(image)))
     }
 
     /// Frames tracked so far.

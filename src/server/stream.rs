@@ -33,7 +33,6 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use axum::extract::ws::{CloseFrame, Message, Utf8Bytes, WebSocket, WebSocketUpgrade, close_code};
-use base64::Engine;
 use futures_util::stream::SplitSink;
 use futures_util::{SinkExt, StreamExt};
 use glovetrack_core::{Descriptor, Frame};
@@ -45,8 +44,8 @@ use utoipa::ToSchema;
 use super::AppState;
 use super::error::{ApiError, Problem};
 use super::extract::parse_json;
-use super::images::{self, ImageFrame};
-use super::sessions::{FrameSource, Session};
+use super::images::OwnedImage;
+use super::sessions::{FrameInput, FrameSource, Session};
 use super::workers::Overflow;
 
 /// Name of the stream protocol, sent in `hello`.
@@ -331,7 +330,9 @@ pub async fn serve_stream(socket: WebSocket, session: Arc<Session>, app: AppStat
                     &conn,
                     seq,
                     received_at,
-                    frame.and_then(|f| observations(&session, &app, f)),
+                    frame.and_then(|f| {
+                        session.frame_input(&f, app.config.max_image_pixels, "not a file path")
+                    }),
                 );
                 seq += 1;
             }
@@ -341,7 +342,7 @@ pub async fn serve_stream(socket: WebSocket, session: Arc<Session>, app: AppStat
                     &conn,
                     seq,
                     received_at,
-                    image_observations(&session, &app, &bytes),
+                    image_input(&session, &app, bytes),
                 );
                 seq += 1;
             }
@@ -355,42 +356,19 @@ pub async fn serve_stream(socket: WebSocket, session: Arc<Session>, app: AppStat
     let _ = tokio::time::timeout(CLOSE_TIMEOUT, writer).await;
 }
 
-/// The timestamp and candidates of a JSON frame.
-fn observations(
+/// The timestamp and image of a binary message.
+fn image_input(
     session: &Session,
     app: &AppState,
-    frame: Frame,
-) -> Result<(f64, Vec<glovetrack_core::Observation>), ApiError> {
-    frame.validate(session.camera(), None)?;
-    if frame.markers.is_some() {
-        return Ok((frame.t, frame.observations()));
-    }
-    let Some(encoded) = &frame.image_base64 else {
-        return Err(ApiError::Invalid(
-            "image: a live frame carries markers or image_base64, not a file path".into(),
-        ));
-    };
-    let bytes = base64::engine::general_purpose::STANDARD
-        .decode(encoded)
-        .map_err(|e| ApiError::Malformed(format!("image_base64: {e}")))?;
-    let markers = session.detect(&ImageFrame::Encoded(&bytes), app.config.max_image_pixels)?;
-    Ok((frame.t, markers))
-}
-
-/// The timestamp and candidates of a binary (image) message.
-fn image_observations(
-    session: &Session,
-    app: &AppState,
-    bytes: &[u8],
-) -> Result<(f64, Vec<glovetrack_core::Observation>), ApiError> {
-    let (t, image) = if images::is_rgba(bytes) {
-        images::parse_rgba(bytes)?
-    } else {
-        // PNG and JPEG carry no timestamp: they are stamped on arrival.
-        (unix_now(), ImageFrame::Encoded(bytes))
-    };
-    let markers = session.detect(&image, app.config.max_image_pixels)?;
-    Ok((t, markers))
+    bytes: axum::body::Bytes,
+) -> Result<(f64, FrameInput), ApiError> {
+    let (t, image) = OwnedImage::from_message(bytes)?;
+    // PNG and JPEG carry no timestamp: they are stamped on arrival.
+    session.image_input(
+        t.unwrap_or_else(unix_now),
+        image,
+        app.config.max_image_pixels,
+    )
 }
 
 /// Queues a parsed frame, or answers why it could not be.
@@ -399,9 +377,9 @@ fn accept(
     conn: &Arc<Connection>,
     seq: u64,
     received_at: f64,
-    frame: Result<(f64, Vec<glovetrack_core::Observation>), ApiError>,
+    frame: Result<(f64, FrameInput), ApiError>,
 ) {
-    let (t, observations) = match frame {
+    let (t, input) = match frame {
         Ok(f) => f,
         Err(e) => {
             return conn.push(Outgoing::Error {
@@ -427,13 +405,7 @@ fn accept(
         target.push(item);
         drop(guard);
     };
-    match session.submit(
-        t,
-        observations,
-        Overflow::DropOldest,
-        FrameSource::Stream,
-        deliver,
-    ) {
+    match session.submit(t, input, Overflow::DropOldest, FrameSource::Stream, deliver) {
         Ok(dropped) => {
             conn.dropped.fetch_add(dropped as u64, Ordering::Relaxed);
         }

@@ -2,7 +2,7 @@
 
 use axum::Json;
 use axum::extract::{Path, Query, Request, State};
-use glovetrack_core::{Descriptor, Frame, Observation};
+use glovetrack_core::{Descriptor, Frame};
 use serde::Deserialize;
 use tokio::sync::oneshot;
 use utoipa::IntoParams;
@@ -10,9 +10,9 @@ use utoipa::IntoParams;
 use crate::server::AppState;
 use crate::server::error::{ApiError, Problem};
 use crate::server::extract::{is_json, media_type, parse_json, read_body};
-use crate::server::images::{self, ImageFrame};
+use crate::server::images::{self, OwnedImage};
 use crate::server::schemas::{DescriptorDoc, FrameDoc};
-use crate::server::sessions::{FrameSource, Session};
+use crate::server::sessions::FrameSource;
 use crate::server::workers::Overflow;
 
 /// Query of an image frame.
@@ -63,21 +63,37 @@ pub async fn post_frame(
         )));
     }
     let body = read_body(request, &()).await?;
-    let (t, observations) = if json {
+    let max_pixels = app.config.max_image_pixels;
+    let (t, input) = if json {
         if body.len() > app.config.json_body_limit {
             return Err(ApiError::TooLarge(format!(
                 "a JSON frame may be at most {} bytes",
                 app.config.json_body_limit
             )));
         }
-        json_frame(&session, &app, parse_json(&body)?)?
+        let frame: Frame = parse_json(&body)?;
+        session.frame_input(
+            &frame,
+            max_pixels,
+            "post the image itself as image/png or image/jpeg",
+        )?
     } else {
-        image_frame(&session, &app, &media, query.t, &body)?
+        let (own_t, image) = if media == "application/octet-stream" {
+            // A body that is not raw RGBA gets the header's own complaint.
+            images::parse_rgba(&body)?;
+            OwnedImage::from_message(body)?
+        } else {
+            (None, OwnedImage::Encoded(body))
+        };
+        let t = own_t.or(query.t).ok_or_else(|| {
+            ApiError::Malformed("an image frame needs its timestamp as ?t=SECONDS".into())
+        })?;
+        session.image_input(t, image, max_pixels)?
     };
     let (tx, rx) = oneshot::channel();
     session.submit(
         t,
-        observations,
+        input,
         Overflow::Reject,
         FrameSource::Rest,
         move |result| {
@@ -88,50 +104,4 @@ pub async fn post_frame(
         ApiError::Unavailable("the session was removed before its frame was fitted".into())
     })?;
     Ok(Json(result?))
-}
-
-fn json_frame(
-    session: &Session,
-    app: &AppState,
-    frame: Frame,
-) -> Result<(f64, Vec<Observation>), ApiError> {
-    frame.validate(session.camera(), None)?;
-    if frame.markers.is_some() {
-        return Ok((frame.t, frame.observations()));
-    }
-    let Some(encoded) = &frame.image_base64 else {
-        return Err(ApiError::Invalid(
-            "image: a frame posted alone carries markers or image_base64; post the image itself as image/png or image/jpeg".into(),
-        ));
-    };
-    use base64::Engine;
-    let bytes = base64::engine::general_purpose::STANDARD
-        .decode(encoded)
-        .map_err(|e| ApiError::Malformed(format!("image_base64: {e}")))?;
-    let markers = session.detect(&ImageFrame::Encoded(&bytes), app.config.max_image_pixels)?;
-    Ok((frame.t, markers))
-}
-
-fn image_frame(
-    session: &Session,
-    app: &AppState,
-    media: &str,
-    t: Option<f64>,
-    body: &[u8],
-) -> Result<(f64, Vec<Observation>), ApiError> {
-    let (t, image) = if media == "application/octet-stream" {
-        images::parse_rgba(body)?
-    } else {
-        let t = t.ok_or_else(|| {
-            ApiError::Malformed("an image frame needs its timestamp as ?t=SECONDS".into())
-        })?;
-        (t, ImageFrame::Encoded(body))
-    };
-    if !t.is_finite() {
-        return Err(ApiError::Invalid(
-            "t: must be a finite number of seconds".into(),
-        ));
-    }
-    let markers = session.detect(&image, app.config.max_image_pixels)?;
-    Ok((t, markers))
 }
