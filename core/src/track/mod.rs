@@ -3,12 +3,14 @@
 
 mod config;
 mod predict;
+mod smooth;
 mod start;
 
 pub use config::{
     CorrespondenceConfig, PredictionConfig, PredictionModel, StatusConfig, TrackerConfig,
 };
 pub use predict::Motion;
+pub use smooth::{PassFrame, combine_passes, reversed_time, track_smoothed};
 pub use start::START_SHAPES;
 
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
@@ -80,6 +82,8 @@ struct Scratch {
     /// Candidates per point: pixel and score.
     candidates: Vec<[(Vector2<f64>, f64); MAX_CANDIDATES]>,
     counts: [usize; NUM_JOINTS],
+    /// The last frame's posterior variance per parameter, when it had a motion term.
+    variance: Option<[f64; NUM_PARAMS]>,
 }
 
 /// What one frame's fitting produced, before it becomes a descriptor.
@@ -165,6 +169,13 @@ impl Tracker {
         self.frames
     }
 
+    /// Posterior variance of each tangent-space parameter after the last
+    /// frame (fit, markers and motion term together); `None` for a frame
+    /// fitted without a motion term or not fitted.
+    pub fn posterior_variance(&self) -> Option<&[f64; NUM_PARAMS]> {
+        self.scratch.variance.as_ref()
+    }
+
     /// Forgets the motion: the next frame starts from scratch.
     pub fn reset(&mut self) {
         self.motion = None;
@@ -176,6 +187,7 @@ impl Tracker {
     pub fn track(&mut self, t: f64, observations: &[Observation]) -> Descriptor {
         let frame = self.frames;
         self.frames += 1;
+        self.scratch.variance = None;
         self.gather(observations);
         self.scratch.fit_config.clone_from(&self.config.fit);
         if let (Some(noise), Some(c)) = (self.noise_px, self.config.status.adaptive_sigma) {
@@ -678,6 +690,7 @@ impl Tracker {
                     ),
                     PredictionModel::Thesis | PredictionModel::Static => None,
                 };
+                self.scratch.variance = variance;
                 let gains = match variance {
                     Some(v) => {
                         std::array::from_fn(|i| 1.0 - v[i] / (prior.sigma[i] * prior.sigma[i]))

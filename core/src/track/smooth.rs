@@ -1,0 +1,209 @@
+//! Offline tracking of a recorded sequence: every frame is known in advance,
+//! so the hand is tracked forward and backward in time and the two passes
+//! are combined per frame (a two-filter smoother).
+//!
+//! A causal pass's error is mostly its motion term's lag and the noise of
+//! its velocity estimate; the backward pass's comes from the frames after,
+//! so the two are largely independent and their mean is better than either.
+//! Streaming clients cannot wait for the future, so sessions stay causal.
+
+use nalgebra::Vector3;
+
+use super::{Tracker, TrackerConfig};
+use crate::camera::Camera;
+use crate::descriptor::{Descriptor, Params, Status};
+use crate::model::{HandGeometry, Joint, MarkerModel, NUM_JOINTS, NUM_PARAMS, forward_kinematics};
+use crate::sequence::{Label, Observation};
+
+/// Passes whose points differ by more than this (mean, metres) are in
+/// different basins: the better one is kept rather than their mean.
+const MAX_DISAGREEMENT: f64 = 0.05;
+
+/// Tracks a whole sequence forward and backward and combines the passes.
+/// `frames` holds each frame's timestamp (increasing) and candidates.
+pub fn track_smoothed(
+    camera: &Camera,
+    hand: &HandGeometry,
+    markers: &MarkerModel,
+    config: &TrackerConfig,
+    frames: &[(f64, Vec<Observation>)],
+) -> Vec<Descriptor> {
+    let Some(last_t) = frames.last().map(|f| f.0) else {
+        return Vec::new();
+    };
+    let pass = |times: &mut dyn Iterator<Item = (f64, &Vec<Observation>)>| {
+        let mut tracker = Tracker::new(camera.clone(), hand.clone(), config.clone());
+        tracker.set_markers(markers.clone());
+        times
+            .map(|(t, o)| {
+                let d = tracker.track(t, o);
+                PassFrame::after(&tracker, d)
+            })
+            .collect::<Vec<_>>()
+    };
+    let ahead = pass(&mut frames.iter().map(|(t, o)| (*t, o)));
+    let mut behind = pass(
+        &mut frames
+            .iter()
+            .rev()
+            .map(|(t, o)| (reversed_time(last_t, *t), o)),
+    );
+    behind.reverse();
+    combine_passes(camera, hand, ahead, behind, frames)
+}
+
+/// The time a backward pass gives a frame at `t` of a sequence ending at
+/// `last_t`: it increases through the reversed frames.
+pub fn reversed_time(last_t: f64, t: f64) -> f64 {
+    last_t - t
+}
+
+/// One frame of one pass: its descriptor and the tracker's posterior variance.
+#[derive(Clone, Debug)]
+pub struct PassFrame {
+    pub descriptor: Descriptor,
+    pub variance: Option<[f64; NUM_PARAMS]>,
+}
+
+impl PassFrame {
+    /// The frame `tracker` has just produced `descriptor` for.
+    pub fn after(tracker: &Tracker, descriptor: Descriptor) -> PassFrame {
+        PassFrame {
+            descriptor,
+            variance: tracker.posterior_variance().copied(),
+        }
+    }
+}
+
+/// Combines a forward and a backward pass, both given in frame order, over
+/// the frames they tracked. The descriptors keep the forward pass's frame
+/// numbers and timestamps.
+pub fn combine_passes(
+    camera: &Camera,
+    hand: &HandGeometry,
+    ahead: Vec<PassFrame>,
+    behind: Vec<PassFrame>,
+    frames: &[(f64, Vec<Observation>)],
+) -> Vec<Descriptor> {
+    ahead
+        .into_iter()
+        .zip(behind)
+        .zip(frames)
+        .map(|((a, b), (_, observations))| combine(camera, hand, a, b, observations))
+        .collect()
+}
+
+/// One frame from its two passes: their mean when they agree, else the better.
+fn combine(
+    camera: &Camera,
+    hand: &HandGeometry,
+    PassFrame {
+        descriptor: ahead,
+        variance: ahead_variance,
+    }: PassFrame,
+    PassFrame {
+        descriptor: behind,
+        variance: behind_variance,
+    }: PassFrame,
+    observations: &[Observation],
+) -> Descriptor {
+    let disagreement = mean_distance(&ahead.joints, &behind.joints);
+    let both_held = ahead.status != Status::Lost && behind.status != Status::Lost;
+    if !both_held || disagreement > MAX_DISAGREEMENT {
+        let mut kept = if rank(&behind) < rank(&ahead) {
+            Descriptor {
+                frame: ahead.frame,
+                t: ahead.t,
+                ..behind
+            }
+        } else {
+            ahead
+        };
+        kept.quality.deviation = disagreement;
+        return kept;
+    }
+    let (a, b) = (ahead.params.to_pose(), behind.params.to_pose());
+    // Equal shares: the passes' posterior variances describe their
+    // noise but not their lag, and weighing by them measured worse. A pass
+    // on its first frame (no motion term yet, so no variance) counts nothing.
+    let share = match (ahead_variance, behind_variance) {
+        (Some(_), Some(_)) | (None, None) => 0.5,
+        (None, Some(_)) => 1.0,
+        (Some(_), None) => 0.0,
+    };
+    let step = b.minus(&a) * share;
+    let mean = a.retract(&step);
+    let points = forward_kinematics(hand, &mean);
+    let projected = points.map(|p| camera.project(&p));
+    let mut out = ahead;
+    out.status = better(out.status, behind.status);
+    out.joints = points.map(|p| [p.x, p.y, p.z]);
+    out.projected = projected.map(|uv| [uv.x, uv.y]);
+    out.params = Params::from_pose(&mean);
+    out.quality.rms_px = rms_to_nearest(&out.used, &projected, observations);
+    out.quality.iterations += behind.quality.iterations;
+    out.quality.refits += behind.quality.refits;
+    // How far apart the passes were: what the smoothing had to reconcile.
+    out.quality.deviation = disagreement;
+    for (c, other) in out
+        .quality
+        .confidence
+        .iter_mut()
+        .zip(behind.quality.confidence)
+    {
+        *c = c.max(other);
+    }
+    out
+}
+
+/// Order of preference: status first, then marker RMS.
+fn rank(d: &Descriptor) -> (u8, f64) {
+    let status = match d.status {
+        Status::Tracking => 0,
+        Status::Uncertain => 1,
+        Status::Lost => 2,
+    };
+    (status, d.quality.rms_px)
+}
+
+fn better(a: Status, b: Status) -> Status {
+    match (a, b) {
+        (Status::Tracking, _) | (_, Status::Tracking) => Status::Tracking,
+        (Status::Uncertain, _) | (_, Status::Uncertain) => Status::Uncertain,
+        _ => Status::Lost,
+    }
+}
+
+fn mean_distance(a: &[[f64; 3]; NUM_JOINTS], b: &[[f64; 3]; NUM_JOINTS]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| (Vector3::from(*p) - Vector3::from(*q)).norm())
+        .sum::<f64>()
+        / NUM_JOINTS as f64
+}
+
+/// RMS pixel distance of each used point to its nearest candidate.
+fn rms_to_nearest(
+    used: &[Joint],
+    projected: &[nalgebra::Vector2<f64>; NUM_JOINTS],
+    observations: &[Observation],
+) -> f64 {
+    let mut sum = 0.0;
+    let mut n = 0;
+    for &joint in used {
+        let p = projected[joint.index()];
+        let nearest = observations
+            .iter()
+            .filter(|o| {
+                o.label == Label::Joint(joint)
+                    || joint.finger().is_some_and(|f| o.label == Label::Finger(f))
+            })
+            .map(|o| (nalgebra::Vector2::new(o.u, o.v) - p).norm_squared())
+            .fold(f64::INFINITY, f64::min);
+        if nearest.is_finite() {
+            sum += nearest;
+            n += 1;
+        }
+    }
+    if n == 0 { 0.0 } else { (sum / n as f64).sqrt() }
+}
