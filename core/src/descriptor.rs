@@ -6,7 +6,9 @@ use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use serde::ser::SerializeMap;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
-use crate::model::{ANGLE_NAMES, Handedness, Joint, NUM_ANGLES, NUM_JOINTS, Pose, angle_index};
+use crate::model::{
+    ANGLE_NAMES, Finger, Handedness, Joint, NUM_ANGLES, NUM_JOINTS, Pose, angle_index,
+};
 
 /// How far a frame's fit can be trusted.
 #[derive(Copy, Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -151,6 +153,43 @@ pub struct Descriptor {
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub rejected: Vec<Joint>,
     pub quality: Quality,
+    /// For markers that name only their finger (the simple glove): how each
+    /// finger's candidates were sorted onto its marked points. Empty when
+    /// every marker names its point.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub correspondence: Vec<FingerCorrespondence>,
+}
+
+/// How one finger's candidates were sorted onto the points the glove marks
+/// on it (SPEC §6). Candidates are numbered by their position among the
+/// frame's markers (for an image frame, among the detector's candidates).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FingerCorrespondence {
+    pub finger: Finger,
+    /// The marked points of the finger, palm outward, each with the
+    /// candidate chosen for it (`None`: no candidate left for it).
+    pub assigned: Vec<AssignedMarker>,
+    /// Candidates on this finger that no point took.
+    pub spurious: Vec<usize>,
+    /// How much farther (root of the summed squared distances to the
+    /// predicted projections, pixels) the runner-up assignment lies than the
+    /// chosen one; `None` when there was no other assignment.
+    pub margin_px: Option<f64>,
+    /// Tentative fits of this finger alone run to decide (0: the distances
+    /// decided).
+    pub tentative_fits: u32,
+    /// When tentative fits decided: how much higher the runner-up's fit
+    /// cost was than the chosen one's (cost units of `quality.cost`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fit_margin: Option<f64>,
+}
+
+/// One marked point and the candidate chosen for it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct AssignedMarker {
+    pub joint: Joint,
+    /// Position of the candidate among the frame's markers.
+    pub marker: Option<usize>,
 }
 
 #[cfg(test)]

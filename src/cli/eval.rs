@@ -3,8 +3,8 @@
 use std::io::BufRead;
 use std::path::PathBuf;
 
+use glovetrack_core::Descriptor;
 use glovetrack_core::eval::{EvalReport, Evaluation};
-use glovetrack_core::{Descriptor, Tracker};
 
 use super::CliError;
 
@@ -39,7 +39,7 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
             Some(d) => read_descriptors(d)?,
             None => {
                 let frames = crate::io::frame_sources(&seq, path)?;
-                let mut tracker = Tracker::new(seq.camera.clone(), hand, config.clone());
+                let mut tracker = frames.tracker(&seq, hand, config.clone());
                 let mut out = Vec::with_capacity(seq.frames.len());
                 for (i, frame) in seq.frames.iter().enumerate() {
                     out.push(tracker.track(frame.t, &frames.observations(i, frame)?));

@@ -55,6 +55,11 @@ pub struct SynthArgs {
     /// `unique` (markers name their point) or `simple` (only their finger).
     #[arg(long, value_parser = parse_glove)]
     pub glove: Option<GloveName>,
+    /// Which points of each finger carry a marker (the glove's `markers`):
+    /// joint types from mcp, pip, dip, tip, e.g. `mcp,pip,dip,tip`; the
+    /// wrist always does. Default: the glove's own (simple: mcp,pip,tip).
+    #[arg(long)]
+    pub markers: Option<String>,
     /// Random shift of timestamps, as a share of the frame interval.
     #[arg(long)]
     pub timestamp_jitter: Option<f64>,
@@ -118,6 +123,10 @@ pub fn config_of(args: &SynthArgs) -> Result<SynthConfig, CliError> {
          handedness <- args.hand, hand_length <- args.hand_length, proportion_jitter <- args.proportion_jitter,
          motion <- args.motion, drop_probability <- args.drop, spurious_probability <- args.spurious,
          glove <- args.glove, timestamp_jitter <- args.timestamp_jitter);
+    if let Some(list) = &args.markers {
+        c.markers =
+            Some(synth::parse_marker_list(list).map_err(|e| CliError::Input(e.to_string()))?);
+    }
     c.occlusion |= args.occlusion;
     Ok(c)
 }

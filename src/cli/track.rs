@@ -3,8 +3,6 @@
 use std::io::{BufWriter, IsTerminal, Write};
 use std::path::PathBuf;
 
-use glovetrack_core::Tracker;
-
 use super::CliError;
 
 #[derive(clap::Args, Debug)]
@@ -20,7 +18,7 @@ pub fn run(args: TrackArgs) -> Result<(), CliError> {
     let (seq, hand) = crate::io::read_sequence(&args.sequence)?;
     let config = crate::io::read_tracker_config(args.config.as_deref())?;
     let frames = crate::io::frame_sources(&seq, &args.sequence)?;
-    let mut tracker = Tracker::new(seq.camera.clone(), hand, config);
+    let mut tracker = frames.tracker(&seq, hand, config);
     let mut out = BufWriter::new(std::io::stdout().lock());
     let progress = std::io::stderr().is_terminal();
     let total = seq.frames.len();

@@ -6,7 +6,9 @@ pub mod image;
 use std::path::{Path, PathBuf};
 
 use glovetrack_core::detect::{Detector, DetectorConfig, Glove};
-use glovetrack_core::{Frame, HandGeometry, InputError, Observation, Sequence, TrackerConfig};
+use glovetrack_core::{
+    Frame, HandGeometry, InputError, Observation, Sequence, Tracker, TrackerConfig,
+};
 
 /// Why an input file could not be used.
 #[derive(Debug, thiserror::Error)]
@@ -54,6 +56,8 @@ pub struct FrameSources {
     path: PathBuf,
     detector: std::cell::RefCell<Detector>,
     camera_size: (u32, u32),
+    /// The points the glove marks.
+    markers: Vec<glovetrack_core::Joint>,
 }
 
 /// Prepares a sequence's frames for tracking: the glove it names or defines.
@@ -69,10 +73,17 @@ pub fn frame_sources(seq: &Sequence, path: &Path) -> Result<FrameSources, ReadEr
         path: path.to_path_buf(),
         detector: std::cell::RefCell::new(detector),
         camera_size: (seq.camera.width, seq.camera.height),
+        markers: glove.markers.clone(),
     })
 }
 
 impl FrameSources {
+    /// A tracker for these frames: the sequence's camera, the given hand and
+    /// tuning, and the points its glove marks.
+    pub fn tracker(&self, seq: &Sequence, hand: HandGeometry, config: TrackerConfig) -> Tracker {
+        Tracker::new(seq.camera.clone(), hand, config).with_markers(&self.markers)
+    }
+
     /// The observations of frame `index`: its markers, or the candidates the
     /// detector finds in its image (a path relative to the sequence file, or base64).
     pub fn observations(&self, index: usize, frame: &Frame) -> Result<Vec<Observation>, ReadError> {

@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
-use glovetrack_core::{Camera, HandGeometry, Observation, Tracker, TrackerConfig};
+use glovetrack_core::{Camera, HandGeometry, Joint, Observation, Tracker, TrackerConfig};
 use serde::Serialize;
 use utoipa::ToSchema;
 
@@ -49,6 +49,8 @@ pub struct JobStatus {
 pub struct JobInput {
     pub camera: Camera,
     pub hand: HandGeometry,
+    /// The points the sequence's glove marks.
+    pub markers: Vec<Joint>,
     pub frames: Vec<(f64, Vec<Observation>)>,
 }
 
@@ -217,7 +219,8 @@ impl JobRegistry {
             }),
         });
         let run = Run {
-            tracker: Tracker::new(input.camera, input.hand, TrackerConfig::default()),
+            tracker: Tracker::new(input.camera, input.hand, TrackerConfig::default())
+                .with_markers(&input.markers),
             frames: input.frames.into_iter(),
         };
         let lane = pool.lane(1);

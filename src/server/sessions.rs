@@ -88,11 +88,7 @@ pub fn fit_frame(
         }
         Err(panic) => {
             metrics::counter!("glovetrack_frames_total", "source" => source.name(), "outcome" => "failed").increment(1);
-            *tracker = Tracker::new(
-                tracker.camera().clone(),
-                tracker.hand().clone(),
-                tracker.config().clone(),
-            );
+            *tracker = tracker.fresh();
             let why = panic
                 .downcast_ref::<&str>()
                 .map(|s| s.to_string())
@@ -117,9 +113,10 @@ impl Session {
             .geometry()
             .map_err(|e| ApiError::Invalid(format!("hand: {e}")))?;
         // The glove is checked now, its detector built when an image comes.
-        glovetrack_core::detect::Glove::from_spec(&settings.glove)
+        let glove = glovetrack_core::detect::Glove::from_spec(&settings.glove)
             .map_err(|e| ApiError::Invalid(e.to_string()))?;
-        let tracker = Tracker::new(settings.camera.clone(), hand, TrackerConfig::default());
+        let tracker = Tracker::new(settings.camera.clone(), hand, TrackerConfig::default())
+            .with_markers(&glove.markers);
         Ok(Session {
             id,
             settings,

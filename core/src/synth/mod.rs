@@ -26,6 +26,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::camera::{Camera, CameraError};
 use crate::descriptor::Params;
+use crate::detect::Glove;
 use crate::model::{
     DEFAULT_HAND_LENGTH, Finger, GeometryError, HandGeometry, Handedness, Joint, NUM_ANGLES,
     NUM_JOINTS, Pose, forward_kinematics,
@@ -113,6 +114,11 @@ pub struct SynthConfig {
     /// `unique` markers name their point; `simple` ones only their finger
     /// (the wrist keeps its label). Default unique.
     pub glove: GloveName,
+    /// The points that carry a marker (the glove's `markers`). Default: the
+    /// glove's own — every point on the unique glove; the wrist and MCP,
+    /// PIP and tip of each finger (thumb CMC, MCP, tip) on the simple one.
+    /// A list other than the glove's own is written as an inline glove.
+    pub markers: Option<Vec<Joint>>,
     /// Seed of every random choice. Default 0.
     pub seed: u64,
 }
@@ -139,6 +145,7 @@ impl Default for SynthConfig {
             spurious_probability: 0.0,
             occlusion: false,
             glove: GloveName::Unique,
+            markers: None,
             seed: 0,
         }
     }
@@ -236,7 +243,37 @@ impl SynthConfig {
                 return Err(SynthError::UnknownShape { name: name.clone() });
             }
         }
+        self.glove_definition()
+            .validate()
+            .map_err(|e| SynthError::Invalid {
+                field: "markers",
+                message: e.to_string(),
+            })?;
         Ok(())
+    }
+
+    /// The glove the markers are made with: the named one, with
+    /// [`Self::markers`] when given.
+    pub fn glove_definition(&self) -> Glove {
+        let mut glove = match self.glove {
+            GloveName::Unique => Glove::unique(),
+            GloveName::Simple => Glove::simple(),
+        };
+        if let Some(markers) = &self.markers {
+            glove.markers.clone_from(markers);
+        }
+        glove
+    }
+
+    /// The sequence's `glove`: the name, or the definition when the markers
+    /// differ from the named glove's.
+    fn glove_spec(&self) -> GloveSpec {
+        let glove = self.glove_definition();
+        let named = GloveSpec::Named(self.glove);
+        match Glove::from_spec(&named) {
+            Ok(standard) if standard == glove => named,
+            _ => GloveSpec::Inline(serde_json::to_value(&glove).unwrap_or_default()),
+        }
     }
 }
 
@@ -252,6 +289,42 @@ pub fn parse_shape_list(text: &str) -> Result<Vec<String>, SynthError> {
             }),
         })
         .collect()
+}
+
+/// Joint-type names of [`parse_marker_list`], palm outward.
+pub const MARKER_TYPES: [&str; 4] = ["mcp", "pip", "dip", "tip"];
+
+/// Parses which points of every finger carry a marker, as joint types
+/// separated by commas or spaces (`"mcp,pip,dip,tip"`; for the thumb `mcp`
+/// is its CMC, `pip` its MCP and `dip` its IP), into a glove's `markers`:
+/// the wrist and those points of each finger.
+pub fn parse_marker_list(text: &str) -> Result<Vec<Joint>, SynthError> {
+    let mut types = [false; 4];
+    for name in text
+        .split(|c: char| c == ',' || c.is_whitespace())
+        .filter(|n| !n.is_empty())
+    {
+        let k = MARKER_TYPES
+            .iter()
+            .position(|t| *t == name)
+            .ok_or_else(|| SynthError::Invalid {
+                field: "markers",
+                message: format!("{name:?} is not one of {}", MARKER_TYPES.join(", ")),
+            })?;
+        types[k] = true;
+    }
+    if !types.iter().any(|t| *t) {
+        return Err(SynthError::Invalid {
+            field: "markers",
+            message: "names no joint type".into(),
+        });
+    }
+    let mut markers = vec![Joint::Wrist];
+    for f in Finger::ALL {
+        let joints = f.joints();
+        markers.extend((0..4).filter(|k| types[*k]).map(|k| joints[k]));
+    }
+    Ok(markers)
 }
 
 /// A synthetic sequence: markers and truth on every frame.
@@ -290,6 +363,10 @@ pub fn generate(config: &SynthConfig) -> Result<Sequence, SynthError> {
         drop_probability: config.drop_probability,
         spurious_probability: config.spurious_probability,
         glove: config.glove,
+        marked: {
+            let glove = config.glove_definition();
+            std::array::from_fn(|j| glove.has_marker(Joint::ALL[j]))
+        },
     };
     let mut marker_rng = stream(config.seed, Stream::Markers);
     let frames = times
@@ -330,7 +407,7 @@ pub fn generate(config: &SynthConfig) -> Result<Sequence, SynthError> {
     Ok(Sequence {
         camera: config.camera.clone(),
         hand: hand_spec,
-        glove: GloveSpec::Named(config.glove),
+        glove: config.glove_spec(),
         frames,
     })
 }

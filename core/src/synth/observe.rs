@@ -27,6 +27,8 @@ pub(crate) struct Observer<'a> {
     pub drop_probability: f64,
     pub spurious_probability: f64,
     pub glove: GloveName,
+    /// Which points carry a marker on the glove.
+    pub marked: [bool; NUM_JOINTS],
 }
 
 /// One frame's observation: the candidates, and which points the camera sees.
@@ -54,7 +56,10 @@ impl Observer<'_> {
                 rng.sample::<f64, _>(StandardNormal),
             ) * self.noise_px;
             let dropped = rng.random::<f64>() < self.drop_probability;
-            visible[j] = unoccluded[j] && points[j].z > 0.0 && self.in_image(&projected[j]);
+            visible[j] = self.marked[j]
+                && unoccluded[j]
+                && points[j].z > 0.0
+                && self.in_image(&projected[j]);
             let seen = projected[j] + noise;
             if visible[j] && !dropped && self.in_image(&seen) {
                 markers.push(self.marker(Joint::ALL[j], &seen));

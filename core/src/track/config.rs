@@ -82,6 +82,12 @@ pub struct CorrespondenceConfig {
     /// Cost (in squared marker σ) of each point the fitted hand would show
     /// but that has no marker; 0 turns off reasoning about hidden points.
     pub hidden_weight: f64,
+    /// Markers that name only their finger: let a finger's assignment leave
+    /// one candidate out as spurious (beyond those the counts force) when
+    /// its tentative fit says so. Off by default: on exact markers with
+    /// occlusion it left real candidates out more often than it caught
+    /// spurious ones.
+    pub leave_out_spurious: bool,
 }
 
 impl Default for CorrespondenceConfig {
@@ -92,6 +98,7 @@ impl Default for CorrespondenceConfig {
             max_tentative_fits: 4,
             outlier_mm: 15.0,
             hidden_weight: 4.0,
+            leave_out_spurious: false,
         }
     }
 }

@@ -2,6 +2,7 @@
 //! status and recovery. The only stateful type of the core.
 
 mod config;
+mod correspondence;
 mod predict;
 mod start;
 
@@ -22,6 +23,7 @@ use crate::model::{
     visible_among,
 };
 use crate::sequence::{Label, Observation};
+use correspondence::{FingerCandidates, FingerChoice, FingerPoints};
 
 /// Flexions (MCP, PIP, DIP) tried for a finger whose unmarked points the
 /// fit would show: half curled, curled, a fist and a hook.
@@ -48,6 +50,10 @@ pub struct Tracker {
     camera: Camera,
     hand: HandGeometry,
     config: TrackerConfig,
+    /// Which points carry a marker on the glove (its `markers`): where a
+    /// finger's candidates may go, and which unmarked points say anything.
+    #[serde(default = "every_point_marked")]
+    marked: [bool; NUM_JOINTS],
     /// Frames tracked so far.
     frames: u64,
     /// The motion so far; `None` before the first fit and after a loss.
@@ -77,6 +83,17 @@ struct Scratch {
     /// Candidates per point: pixel and score.
     candidates: Vec<[(Vector2<f64>, f64); MAX_CANDIDATES]>,
     counts: [usize; NUM_JOINTS],
+    /// How many of each point's candidates name the point itself (the rest
+    /// were placed there by the finger correspondence).
+    labelled_counts: [usize; NUM_JOINTS],
+    /// Candidates that name only their finger, per finger.
+    fingers: [FingerCandidates; 5],
+    /// How each finger's candidates are placed this frame.
+    finger_choices: [FingerChoice; 5],
+}
+
+fn every_point_marked() -> [bool; NUM_JOINTS] {
+    [true; NUM_JOINTS]
 }
 
 /// What one frame's fitting produced, before it becomes a descriptor.
@@ -122,6 +139,7 @@ impl Tracker {
             camera,
             hand,
             config,
+            marked: every_point_marked(),
             frames: 0,
             motion: None,
             last_good: None,
@@ -131,6 +149,31 @@ impl Tracker {
             hidden_tried: [(0, 0); 5],
             scratch: Scratch::default(),
         }
+    }
+
+    /// The points the glove carries markers on (a glove's `markers`; by
+    /// default every point). Candidates that name only their finger are
+    /// sorted onto that finger's listed points.
+    pub fn with_markers(mut self, markers: &[Joint]) -> Tracker {
+        self.marked = [false; NUM_JOINTS];
+        for j in markers {
+            self.marked[j.index()] = true;
+        }
+        self
+    }
+
+    /// A tracker with the same camera, hand, glove markers and tuning, and
+    /// no history.
+    pub fn fresh(&self) -> Tracker {
+        Tracker {
+            marked: self.marked,
+            ..Tracker::new(self.camera.clone(), self.hand.clone(), self.config.clone())
+        }
+    }
+
+    /// Whether `joint` carries a marker on the glove.
+    pub fn is_marked(&self, joint: Joint) -> bool {
+        self.marked[joint.index()]
     }
 
     pub fn camera(&self) -> &Camera {
@@ -197,10 +240,18 @@ impl Tracker {
         s.candidates
             .resize(NUM_JOINTS, [(Vector2::zeros(), 0.0); MAX_CANDIDATES]);
         s.counts = [0; NUM_JOINTS];
-        for o in observations {
-            // Finger-only labels (the simple glove) need their own correspondence.
-            let Label::Joint(joint) = o.label else {
-                continue;
+        s.fingers.iter_mut().for_each(FingerCandidates::clear);
+        s.finger_choices = Default::default();
+        for (i, o) in observations.iter().enumerate() {
+            let joint = match o.label {
+                Label::Joint(joint) => joint,
+                Label::Finger(finger) => {
+                    // Sorted onto the finger's points by the correspondence.
+                    if FingerPoints::of(finger, &self.marked) != FingerPoints::default() {
+                        s.fingers[finger.index()].push(Vector2::new(o.u, o.v), o.score, i);
+                    }
+                    continue;
+                }
             };
             let j = joint.index();
             let list = &mut s.candidates[j];
@@ -215,6 +266,7 @@ impl Tracker {
                 list[worst] = entry;
             }
         }
+        s.labelled_counts = s.counts;
     }
 
     /// Targets taking, per point, the candidate nearest `projected` (or the
@@ -308,13 +360,23 @@ impl Tracker {
             .motion
             .as_ref()?
             .prior(&self.config.prediction, predicted, t);
+        let mut refits = 0;
+        if self.has_finger_candidates() {
+            refits += self.resolve_fingers(&predicted, Some(&prior), false);
+        }
         let mut targets = self.choose(Some(&self.project_all(&predicted)));
         if targets.count() == 0 {
             return None;
         }
         let mut fit = self.fit(&targets, Some(&prior), &predicted);
         let mut iterations = fit.iterations;
-        let mut refits = 0;
+        self.refine_fingers(
+            &mut targets,
+            &mut fit,
+            Some(&prior),
+            &mut iterations,
+            &mut refits,
+        );
         self.settle(
             &mut targets,
             &mut fit,
@@ -327,6 +389,9 @@ impl Tracker {
         outcome.troubled = self.in_trouble(&outcome);
         if outcome.troubled {
             self.refit_from_many(&mut outcome);
+            if self.has_finger_candidates() && self.in_trouble(&outcome) {
+                self.reconsider_fingers(&mut outcome);
+            }
         }
         // After a restart the prediction is known to be wrong.
         let prior = (!outcome.restarted).then_some(&prior);
@@ -339,6 +404,10 @@ impl Tracker {
 
     /// No prediction: start from scratch.
     fn start(&mut self) -> Option<Outcome> {
+        let fingers = self.has_finger_candidates();
+        if fingers {
+            self.assign_by_reach();
+        }
         let mut targets = self.choose(None);
         let mut iterations = 0;
         let Tracker {
@@ -356,11 +425,55 @@ impl Tracker {
             &mut iterations,
         )?;
         let mut refits = 0;
+        if fingers {
+            // The open-hand guess placed the candidates; the fit knows better.
+            refits += self.resolve_fingers(&fit.pose, None, true);
+            let again = self.choose(Some(&self.project_all(&fit.pose)));
+            if again != targets {
+                let refit = self.fit(&again, None, &fit.pose);
+                iterations += refit.iterations;
+                refits += 1;
+                (targets, fit) = (again, refit);
+            }
+            self.refine_fingers(&mut targets, &mut fit, None, &mut iterations, &mut refits);
+        }
         self.settle(&mut targets, &mut fit, None, &mut iterations, &mut refits);
         let mut outcome = Outcome::new(fit, targets, iterations, refits, None);
         self.reject_outliers(&mut outcome, None);
         self.explain_hidden(&mut outcome, None);
         Some(outcome)
+    }
+
+    /// Re-sorts the fingers' candidates by the fitted projection and refits
+    /// while that lowers the cost (the finger counterpart of [`Self::settle`]).
+    fn refine_fingers(
+        &mut self,
+        targets: &mut Targets,
+        fit: &mut FitResult,
+        prior: Option<&Prior>,
+        iterations: &mut u32,
+        refits: &mut u32,
+    ) {
+        if !self.has_finger_candidates() {
+            return;
+        }
+        for _ in 0..2 {
+            let kept = self.scratch.finger_choices;
+            if !self.reassign_fingers(&fit.pose) {
+                break;
+            }
+            let again = self.choose(Some(&self.project_all(&fit.pose)));
+            let refit = self.fit(&again, prior, &fit.pose);
+            *iterations += refit.iterations;
+            *refits += 1;
+            if refit.cost.total() < fit.cost.total() {
+                *targets = again;
+                *fit = refit;
+            } else {
+                self.restore_finger_choices(&kept);
+                break;
+            }
+        }
     }
 
     /// Re-chooses candidates by the fitted projection until the choice is
@@ -437,8 +550,10 @@ impl Tracker {
     fn explain_hidden(&mut self, outcome: &mut Outcome, prior: Option<&Prior>) {
         let weight = self.config.correspondence.hidden_weight;
         // Only unmarked points can contradict; rejected markers were seen.
-        let unmarked: [bool; NUM_JOINTS] =
-            std::array::from_fn(|j| !outcome.targets.has(j) && !outcome.rejected[j]);
+        // Points the glove does not mark say nothing by their absence.
+        let unmarked: [bool; NUM_JOINTS] = std::array::from_fn(|j| {
+            self.marked[j] && !outcome.targets.has(j) && !outcome.rejected[j]
+        });
         if weight <= 0.0 || !unmarked.iter().any(|u| *u) {
             return;
         }
@@ -759,6 +874,7 @@ impl Tracker {
                 confidence,
                 refits: outcome.refits,
             },
+            correspondence: self.describe_fingers(),
         }
     }
 }

@@ -123,6 +123,7 @@ fn job_input(
 ) -> Result<JobInput, ApiError> {
     use base64::Engine;
     let hand = sequence.validate()?;
+    let markers = glovetrack_core::detect::Glove::from_spec(&sequence.glove)?.markers;
     let mut detector = None;
     let mut frames = Vec::with_capacity(sequence.frames.len());
     for (i, frame) in sequence.frames.iter().enumerate() {
@@ -161,6 +162,7 @@ fn job_input(
     Ok(JobInput {
         camera: sequence.camera,
         hand,
+        markers,
         frames,
     })
 }
