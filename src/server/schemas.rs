@@ -193,6 +193,46 @@ pub struct DescriptorDoc {
     rejected: Option<Vec<String>>,
     /// `rms_px`, `iterations`, `cost`, `strain`, `deviation`, `confidence` (21), `refits`.
     quality: BTreeMap<String, Value>,
+    /// Markers that name only their finger (the simple glove): how each
+    /// finger's candidates were sorted onto the points the glove marks on it.
+    /// Absent when every marker names its point.
+    correspondence: Option<Vec<FingerCorrespondenceDoc>>,
+}
+
+/// How one finger's candidates were sorted onto its marked points.
+/// Candidates are numbered by their position among the frame's markers
+/// (for an image frame, among the detector's candidates).
+#[derive(ToSchema)]
+#[schema(as = FingerCorrespondence)]
+#[allow(dead_code)]
+pub struct FingerCorrespondenceDoc {
+    /// `thumb`, `index`, `middle`, `ring` or `little`.
+    finger: String,
+    /// The finger's marked points, palm outward, each with the candidate
+    /// chosen for it (null: none left for it).
+    assigned: Vec<AssignedMarkerDoc>,
+    /// Candidates on this finger that no point took.
+    spurious: Vec<usize>,
+    /// How much farther (root of the summed squared distances to the
+    /// predicted projections, pixels) the runner-up assignment lies than
+    /// the chosen one; null when there was no other.
+    margin_px: Option<f64>,
+    /// Tentative fits of this finger alone run to decide (0: the distances decided).
+    tentative_fits: u32,
+    /// When tentative fits decided: how much higher the runner-up's fit cost
+    /// was than the chosen one's (units of `quality.cost`).
+    fit_margin: Option<f64>,
+}
+
+/// One marked point and the candidate chosen for it.
+#[derive(ToSchema)]
+#[schema(as = AssignedMarker)]
+#[allow(dead_code)]
+pub struct AssignedMarkerDoc {
+    /// A point name (SPEC §2), e.g. `index_pip`.
+    joint: String,
+    /// Position of the candidate among the frame's markers; null when none.
+    marker: Option<usize>,
 }
 
 #[cfg(test)]
