@@ -65,3 +65,45 @@ fn a_fit_of_many_iterations_allocates_nothing() {
         fit.iterations
     );
 }
+
+#[test]
+fn a_tentative_fit_of_one_finger_with_the_rest_held_allocates_nothing() {
+    let hand = HandGeometry::default();
+    let camera = Camera::vga();
+    let base = UnitQuaternion::from_basis_unchecked(&[-Vector3::y(), -Vector3::z(), Vector3::x()]);
+    let truth = Pose::new(Vector3::new(0.01, 0.02, 0.55), base, [0.4; 20]);
+    let mut targets = Targets::default();
+    for (j, p) in forward_kinematics(&hand, &truth).iter().enumerate() {
+        // The simple glove's points: no DIP markers.
+        if j == 0 || (j - 1) % 4 != 2 {
+            targets.set(j, camera.project(p), 1.0);
+        }
+    }
+    // The six global parameters and the ring finger's four angles.
+    let mut active = glovetrack_core::fit::RIGID;
+    active[6 + 12..6 + 16].fill(true);
+    let start = Pose::new(Vector3::new(0.02, 0.01, 0.57), base, [0.3; 20]);
+    let problem = Problem {
+        hand: &hand,
+        camera: &camera,
+        targets: &targets,
+        prior: None,
+        active: &active,
+    };
+    let config = FitConfig::default();
+    let mut fitter = Fitter::default();
+    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let fit = fitter.fit(&config, &problem, &start);
+    let after = ALLOCATIONS.load(Ordering::SeqCst);
+    assert!(
+        fit.iterations >= 3,
+        "a real fit: {} iterations",
+        fit.iterations
+    );
+    assert_eq!(
+        fit.pose.angles[..12],
+        start.angles[..12],
+        "held fingers stay"
+    );
+    assert_eq!(after - before, 0, "allocations during a tentative fit");
+}

@@ -6,6 +6,7 @@ use std::hint::black_box;
 use std::io::Write;
 use std::time::Instant;
 
+use glovetrack_core::detect::Glove;
 use glovetrack_core::fit::{ALL_ACTIVE, FitConfig, Fitter, Problem, Targets};
 use glovetrack_core::synth::{self, SynthConfig};
 use glovetrack_core::track::Motion;
@@ -45,8 +46,13 @@ struct Case {
 }
 
 pub fn run(args: BenchArgs) -> Result<(), CliError> {
-    let cases: [(&'static str, &str); 3] = [
+    let cases: [(&'static str, &str); 4] = [
         ("exact, occlusion", "--occlusion"),
+        // The same frames with markers that name only their finger.
+        (
+            "simple glove, exact, occlusion",
+            "--occlusion --glove simple",
+        ),
         (
             "noise 2 px, spurious, fast",
             "--noise 2 --spurious 0.5 --motion fast",
@@ -124,6 +130,12 @@ fn measure(name: &'static str, seq: &Sequence, repeat: usize) -> Result<Case, Cl
         .hand
         .geometry()
         .map_err(|e| CliError::Input(e.to_string()))?;
+    let markers = Glove::from_spec(&seq.glove)
+        .map_err(|e| CliError::Input(e.to_string()))?
+        .markers;
+    let tracker_for = |camera: &glovetrack_core::Camera, hand| {
+        Tracker::new(camera.clone(), hand, TrackerConfig::default()).with_markers(&markers)
+    };
     let observations: Vec<_> = seq.frames.iter().map(|f| f.observations()).collect();
     let per_frame = |start: Instant| start.elapsed().as_secs_f64() * 1e6 / frames as f64;
     let best = |a: f64, b: f64| a.min(b);
@@ -166,7 +178,7 @@ fn measure(name: &'static str, seq: &Sequence, repeat: usize) -> Result<Case, Cl
         fit_it = iterations as f64 / frames as f64;
 
         // The tracker on parsed observations.
-        let mut tracker = Tracker::new(seq.camera.clone(), hand.clone(), TrackerConfig::default());
+        let mut tracker = tracker_for(&seq.camera, hand.clone());
         let start = Instant::now();
         let descriptors: Vec<Descriptor> = seq
             .frames
@@ -185,7 +197,7 @@ fn measure(name: &'static str, seq: &Sequence, repeat: usize) -> Result<Case, Cl
         let start = Instant::now();
         let (parsed, hand2) =
             Sequence::from_json(&text).map_err(|e| CliError::Input(e.to_string()))?;
-        let mut tracker = Tracker::new(parsed.camera.clone(), hand2, TrackerConfig::default());
+        let mut tracker = tracker_for(&parsed.camera, hand2);
         let mut out = Vec::with_capacity(text.len());
         for f in &parsed.frames {
             let d = tracker.track_frame(f);
