@@ -11,7 +11,7 @@ use nalgebra::{Matrix3, Vector2, Vector3};
 use super::{Outcome, Tracker, start};
 use crate::descriptor::{AssignedMarker, FingerCorrespondence};
 use crate::fit::{ActiveSet, FitResult, Prior, Problem, RIGID, Targets};
-use crate::model::{ANGLES, Finger, NUM_JOINTS, Pose};
+use crate::model::{ANGLES, Finger, NUM_JOINTS, Pose, forward_kinematics, visible_among};
 
 /// Candidates per finger beyond which the rest are ignored (by score).
 pub const MAX_FINGER_CANDIDATES: usize = 6;
@@ -467,7 +467,9 @@ impl Tracker {
             let targets = self.choose(Some(&self.project_all(pose)));
             let fit = self.fit_masked(&targets, prior, pose, &active);
             fits += 1;
-            costs[r] = fit.cost.total() + ranking.leaves_out(r) as f64 * leave_out_cost;
+            costs[r] = fit.cost.total()
+                + ranking.leaves_out(r) as f64 * leave_out_cost
+                + self.hidden_contradictions(f, &targets, &fit.pose);
         }
         let (winner, cost) = costs
             .iter()
@@ -487,6 +489,24 @@ impl Tracker {
         choice.fit_margin = runner_up.map(|r| r - cost);
         self.apply_finger_choices();
         fits
+    }
+
+    /// The cost of the finger's marked points that have no candidate but
+    /// that `pose` would show (as [`Tracker::explain_hidden`] weighs them):
+    /// with a point hidden, whether the one seen is the PIP or the tip is
+    /// often for the occlusion to tell.
+    fn hidden_contradictions(&self, f: Finger, targets: &Targets, pose: &Pose) -> f64 {
+        let weight = self.config.correspondence.hidden_weight;
+        let mut asked = [false; NUM_JOINTS];
+        for j in f.joints().map(|j| j.index()) {
+            asked[j] = self.marked[j] && !targets.has(j);
+        }
+        if weight <= 0.0 || !asked.iter().any(|a| *a) {
+            return 0.0;
+        }
+        let points = forward_kinematics(&self.hand, pose);
+        let shown = visible_among(&self.hand, &points, &asked);
+        weight * shown.iter().filter(|v| **v).count() as f64
     }
 
     fn fit_masked(
