@@ -11,7 +11,7 @@ use nalgebra::{Matrix3, Vector2, Vector3};
 use super::{Outcome, Tracker, start};
 use crate::descriptor::{AssignedMarker, FingerCorrespondence};
 use crate::fit::{ActiveSet, FitResult, Prior, Problem, RIGID, Targets};
-use crate::model::{ANGLES, Finger, NUM_JOINTS, Pose, forward_kinematics, visible_among};
+use crate::model::{ANGLES, Finger, Joint, NUM_JOINTS, Pose, forward_kinematics, visible_among};
 
 /// Candidates per finger beyond which the rest are ignored (by score).
 pub const MAX_FINGER_CANDIDATES: usize = 6;
@@ -22,6 +22,10 @@ const MAX_FINGER_POINTS: usize = 4;
 /// Assignments kept per finger, best first: the chosen one and the
 /// alternatives a tentative fit may try (every ordering of three points).
 const RANKED: usize = 6;
+
+/// Palm points a frame with finger-labelled candidates needs before a
+/// troubled fit may restart elsewhere.
+const MIN_PALM_ANCHORS: usize = 3;
 
 /// Slot value for a point that takes no candidate.
 const NO_CANDIDATE: u8 = u8::MAX;
@@ -557,6 +561,19 @@ impl Tracker {
         self.apply_finger_choices();
     }
 
+    /// Whether a troubled frame may look for another basin. Markers that
+    /// name only their finger anchor the hand's place only through the
+    /// palm (wrist, thumb CMC, MCPs): with fewer than three of them many
+    /// hands explain the few finger markers, and the prediction is the
+    /// better guide.
+    pub(super) fn may_restart(&self, targets: &Targets) -> bool {
+        let palm = Joint::ALL
+            .into_iter()
+            .filter(|j| j.is_palm() && targets.has(j.index()))
+            .count();
+        !self.has_finger_candidates() || palm >= MIN_PALM_ANCHORS
+    }
+
     /// On trouble the correspondence may be what is wrong (after a wrong
     /// frame the prediction is): sort the candidates afresh as on a first
     /// frame — palm first, a fit from scratch, tentative fits of every
@@ -679,7 +696,7 @@ impl Tracker {
                     .iter()
                     .enumerate()
                     .map(|(k, &j)| AssignedMarker {
-                        joint: crate::model::Joint::ALL[j],
+                        joint: Joint::ALL[j],
                         marker: choice.assignment.candidate(k).map(|c| candidates.marker[c]),
                     })
                     .collect();

@@ -387,7 +387,7 @@ impl Tracker {
         let mut outcome = Outcome::new(fit, targets, iterations, refits, Some(predicted));
         self.explain_hidden(&mut outcome, Some(&prior));
         outcome.troubled = self.in_trouble(&outcome);
-        if outcome.troubled {
+        if outcome.troubled && self.may_restart(&outcome.targets) {
             self.refit_from_many(&mut outcome);
             if self.has_finger_candidates() && self.in_trouble(&outcome) {
                 self.reconsider_fingers(&mut outcome);
