@@ -561,17 +561,16 @@ impl Tracker {
         self.apply_finger_choices();
     }
 
-    /// Whether a troubled frame may look for another basin. Markers that
-    /// name only their finger anchor the hand's place only through the
-    /// palm (wrist, thumb CMC, MCPs): with fewer than three of them many
-    /// hands explain the few finger markers, and the prediction is the
-    /// better guide.
-    pub(super) fn may_restart(&self, targets: &Targets) -> bool {
+    /// Whether a troubled frame may sort its finger candidates afresh.
+    /// They anchor the hand's place only through the palm (wrist, thumb
+    /// CMC, MCPs): with fewer than three palm points many hands explain the
+    /// few finger markers, and the prediction is the better guide.
+    pub(super) fn may_reconsider_fingers(&self, targets: &Targets) -> bool {
         let palm = Joint::ALL
             .into_iter()
             .filter(|j| j.is_palm() && targets.has(j.index()))
             .count();
-        !self.has_finger_candidates() || palm >= MIN_PALM_ANCHORS
+        self.has_finger_candidates() && palm >= MIN_PALM_ANCHORS
     }
 
     /// On trouble the correspondence may be what is wrong (after a wrong

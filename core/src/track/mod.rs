@@ -387,9 +387,9 @@ impl Tracker {
         let mut outcome = Outcome::new(fit, targets, iterations, refits, Some(predicted));
         self.explain_hidden(&mut outcome, Some(&prior));
         outcome.troubled = self.in_trouble(&outcome);
-        if outcome.troubled && self.may_restart(&outcome.targets) {
+        if outcome.troubled {
             self.refit_from_many(&mut outcome);
-            if self.has_finger_candidates() && self.in_trouble(&outcome) {
+            if self.in_trouble(&outcome) && self.may_reconsider_fingers(&outcome.targets) {
                 self.reconsider_fingers(&mut outcome);
             }
         }
