@@ -291,7 +291,7 @@ fn bench_reports_every_case_as_json() {
     );
     let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let cases = report["cases"].as_array().unwrap();
-    assert_eq!(cases.len(), 3);
+    assert_eq!(cases.len(), 4);
     for c in cases {
         assert!(
             c["track_us"].as_f64().unwrap() > 0.0 && c["fit_iterations"].as_f64().unwrap() >= 1.0
