@@ -59,7 +59,7 @@ fn rendered_frames(turn: [f64; 3], frames: usize) -> Vec<RenderedFrame> {
 fn mpjpe(frames: &[RenderedFrame], markers: MarkerModel, exact: bool) -> f64 {
     let hand = HandGeometry::default();
     let mut tracker = Tracker::new(Camera::vga(), hand.clone(), TrackerConfig::default());
-    tracker.set_markers(markers);
+    tracker.set_marker_model(markers);
     let mut total = 0.0;
     for (i, (pose, detected, exact_points)) in frames.iter().enumerate() {
         let observations = if exact { exact_points } else { detected };

@@ -4,7 +4,7 @@ use std::io::{BufWriter, IsTerminal, Write};
 use std::path::PathBuf;
 
 use glovetrack_core::track::track_smoothed;
-use glovetrack_core::{Descriptor, HandGeometry, Sequence, Tracker, TrackerConfig};
+use glovetrack_core::{Descriptor, HandGeometry, Sequence, TrackerConfig};
 
 use crate::io::FrameSources;
 
@@ -41,9 +41,7 @@ pub fn run(args: TrackArgs) -> Result<(), CliError> {
         out.flush()?;
         return Ok(());
     }
-    let markers = frames.marker_model(&hand);
-    let mut tracker = Tracker::new(seq.camera.clone(), hand, config);
-    tracker.set_markers(markers);
+    let mut tracker = frames.tracker(&seq, hand, config);
     let progress = std::io::stderr().is_terminal();
     let total = seq.frames.len();
     for (i, frame) in seq.frames.iter().enumerate() {
@@ -74,17 +72,9 @@ pub fn track_all(
         .enumerate()
         .map(|(i, frame)| Ok((frame.t, frames.observations(i, frame)?)))
         .collect::<Result<Vec<_>, CliError>>()?;
-    let markers = frames.marker_model(&hand);
+    let mut tracker = frames.tracker(seq, hand, config);
     if smooth {
-        return Ok(track_smoothed(
-            &seq.camera,
-            &hand,
-            &markers,
-            &config,
-            &observed,
-        ));
+        return Ok(track_smoothed(&tracker, &observed));
     }
-    let mut tracker = Tracker::new(seq.camera.clone(), hand, config);
-    tracker.set_markers(markers);
     Ok(observed.iter().map(|(t, o)| tracker.track(*t, o)).collect())
 }

@@ -7,7 +7,9 @@ use std::path::{Path, PathBuf};
 
 use glovetrack_core::detect::{Detector, DetectorConfig, Glove};
 use glovetrack_core::model::MarkerModel;
-use glovetrack_core::{Frame, HandGeometry, InputError, Observation, Sequence, TrackerConfig};
+use glovetrack_core::{
+    Frame, HandGeometry, InputError, Observation, Sequence, Tracker, TrackerConfig,
+};
 
 /// Why an input file could not be used.
 #[derive(Debug, thiserror::Error)]
@@ -83,6 +85,16 @@ impl FrameSources {
     /// when they come from images, unless the glove says otherwise.
     pub fn marker_model(&self, hand: &HandGeometry) -> MarkerModel {
         self.glove.marker_model(hand, self.images)
+    }
+
+    /// A tracker for these frames: the sequence's camera, the given hand and
+    /// tuning, the points its glove marks and where its markers lie.
+    pub fn tracker(&self, seq: &Sequence, hand: HandGeometry, config: TrackerConfig) -> Tracker {
+        let model = self.marker_model(&hand);
+        let mut tracker =
+            Tracker::new(seq.camera.clone(), hand, config).with_markers(&self.glove.markers);
+        tracker.set_marker_model(model);
+        tracker
     }
 
     /// The observations of frame `index`: its markers, or the candidates the

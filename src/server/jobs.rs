@@ -8,7 +8,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use glovetrack_core::track::{PassFrame, combine_passes, reversed_time};
-use glovetrack_core::{Camera, Descriptor, HandGeometry, Observation, Tracker, TrackerConfig};
+use glovetrack_core::{Descriptor, Observation, Tracker};
 use serde::Serialize;
 use utoipa::ToSchema;
 
@@ -48,10 +48,8 @@ pub struct JobStatus {
 
 /// The frames of a job, ready for the tracker.
 pub struct JobInput {
-    pub camera: Camera,
-    pub hand: HandGeometry,
-    /// Where the frames' markers lie on the hand.
-    pub markers: glovetrack_core::model::MarkerModel,
+    /// A tracker set up for the sequence: camera, hand, glove.
+    pub tracker: Tracker,
     pub frames: Vec<(f64, Vec<Observation>)>,
     /// Track forward and backward and combine the passes (offline smoothing).
     pub smooth: bool,
@@ -137,8 +135,6 @@ impl Job {
 
 /// The state a job carries from one step to the next.
 struct Run {
-    camera: Camera,
-    hand: HandGeometry,
     tracker: Tracker,
     frames: Vec<(f64, Vec<Observation>)>,
     /// Frame fits done so far: the forward pass, then (smoothed) the backward one.
@@ -169,13 +165,7 @@ impl Run {
         };
         if k == n {
             // The backward pass starts with no motion known.
-            let markers = self.tracker.markers().clone();
-            self.tracker = Tracker::new(
-                self.camera.clone(),
-                self.hand.clone(),
-                TrackerConfig::default(),
-            );
-            self.tracker.set_markers(markers);
+            self.tracker = self.tracker.fresh();
         }
         let (pass, index, t) = if k < n {
             (&mut passes.ahead, k, self.frames[k].0)
@@ -204,7 +194,13 @@ impl Run {
             return Vec::new();
         };
         behind.reverse();
-        combine_passes(&self.camera, &self.hand, ahead, behind, &self.frames)
+        combine_passes(
+            self.tracker.camera(),
+            self.tracker.hand(),
+            ahead,
+            behind,
+            &self.frames,
+        )
     }
 }
 
@@ -288,16 +284,8 @@ impl JobRegistry {
             }
         }
         let id = uuid::Uuid::new_v4().simple().to_string();
-        let mut tracker = Tracker::new(
-            input.camera.clone(),
-            input.hand.clone(),
-            TrackerConfig::default(),
-        );
-        tracker.set_markers(input.markers);
         let run = Run {
-            tracker,
-            camera: input.camera,
-            hand: input.hand,
+            tracker: input.tracker,
             passes: input.smooth.then(|| Passes {
                 ahead: Vec::with_capacity(input.frames.len()),
                 behind: Vec::with_capacity(input.frames.len()),

@@ -98,13 +98,7 @@ pub fn fit_frame(
         }
         Err(panic) => {
             metrics::counter!("glovetrack_frames_total", "source" => source.name(), "outcome" => "failed").increment(1);
-            let markers = tracker.markers().clone();
-            *tracker = Tracker::new(
-                tracker.camera().clone(),
-                tracker.hand().clone(),
-                tracker.config().clone(),
-            );
-            tracker.set_markers(markers);
+            *tracker = tracker.fresh();
             let why = panic
                 .downcast_ref::<&str>()
                 .map(|s| s.to_string())
@@ -129,9 +123,10 @@ impl Session {
             .geometry()
             .map_err(|e| ApiError::Invalid(format!("hand: {e}")))?;
         // The glove is checked now, its detector built when an image comes.
-        glovetrack_core::detect::Glove::from_spec(&settings.glove)
+        let glove = glovetrack_core::detect::Glove::from_spec(&settings.glove)
             .map_err(|e| ApiError::Invalid(e.to_string()))?;
-        let tracker = Tracker::new(settings.camera.clone(), hand, TrackerConfig::default());
+        let tracker = Tracker::new(settings.camera.clone(), hand, TrackerConfig::default())
+            .with_markers(&glove.markers);
         Ok(Session {
             id,
             settings,
@@ -211,7 +206,7 @@ impl Session {
                 // From the first image on, markers are the detector's centroids of surface paint.
                 let mut tracker = lock(&self.tracker);
                 let markers = detector.glove().marker_model(tracker.hand(), true);
-                tracker.set_markers(markers);
+                tracker.set_marker_model(markers);
                 empty.insert(detector)
             }
         };

@@ -2,6 +2,7 @@
 //! status and recovery. The only stateful type of the core.
 
 mod config;
+mod correspondence;
 mod predict;
 mod smooth;
 mod start;
@@ -24,6 +25,7 @@ use crate::model::{
     forward_kinematics, visible_among, visible_markers_among,
 };
 use crate::sequence::{Label, Observation};
+use correspondence::{FingerCandidates, FingerChoice, FingerPoints};
 
 /// Flexions (MCP, PIP, DIP) tried for a finger whose unmarked points the
 /// fit would show: half curled, curled, a fist and a hook.
@@ -51,8 +53,12 @@ pub struct Tracker {
     hand: HandGeometry,
     /// Where on the hand the markers lie (default: on the joints).
     #[serde(default)]
-    markers: MarkerModel,
+    marker_model: MarkerModel,
     config: TrackerConfig,
+    /// Which points carry a marker on the glove (its `markers`): where a
+    /// finger's candidates may go, and which unmarked points say anything.
+    #[serde(default = "every_point_marked")]
+    marked: [bool; NUM_JOINTS],
     /// Frames tracked so far.
     frames: u64,
     /// The motion so far; `None` before the first fit and after a loss.
@@ -84,6 +90,17 @@ struct Scratch {
     counts: [usize; NUM_JOINTS],
     /// The last frame's posterior variance per parameter, when it had a motion term.
     variance: Option<[f64; NUM_PARAMS]>,
+    /// How many of each point's candidates name the point itself (the rest
+    /// were placed there by the finger correspondence).
+    labelled_counts: [usize; NUM_JOINTS],
+    /// Candidates that name only their finger, per finger.
+    fingers: [FingerCandidates; 5],
+    /// How each finger's candidates are placed this frame.
+    finger_choices: [FingerChoice; 5],
+}
+
+fn every_point_marked() -> [bool; NUM_JOINTS] {
+    [true; NUM_JOINTS]
 }
 
 /// What one frame's fitting produced, before it becomes a descriptor.
@@ -128,8 +145,9 @@ impl Tracker {
         Tracker {
             camera,
             hand,
-            markers: MarkerModel::on_joints(),
+            marker_model: MarkerModel::on_joints(),
             config,
+            marked: every_point_marked(),
             frames: 0,
             motion: None,
             last_good: None,
@@ -141,15 +159,41 @@ impl Tracker {
         }
     }
 
-    /// Measures the markers at `markers` from now on (see
+    /// Measures the markers where `model` puts them from now on (see
     /// [`crate::detect::Glove::marker_model`]).
-    pub fn set_markers(&mut self, markers: MarkerModel) {
-        self.markers = markers;
+    pub fn set_marker_model(&mut self, model: MarkerModel) {
+        self.marker_model = model;
     }
 
     /// Where the tracker takes the markers to lie.
-    pub fn markers(&self) -> &MarkerModel {
-        &self.markers
+    pub fn marker_model(&self) -> &MarkerModel {
+        &self.marker_model
+    }
+
+    /// The points the glove carries markers on (a glove's `markers`; by
+    /// default every point). Candidates that name only their finger are
+    /// sorted onto that finger's listed points.
+    pub fn with_markers(mut self, markers: &[Joint]) -> Tracker {
+        self.marked = [false; NUM_JOINTS];
+        for j in markers {
+            self.marked[j.index()] = true;
+        }
+        self
+    }
+
+    /// A tracker with the same camera, hand, glove markers, marker model and
+    /// tuning, and no history.
+    pub fn fresh(&self) -> Tracker {
+        Tracker {
+            marked: self.marked,
+            marker_model: self.marker_model.clone(),
+            ..Tracker::new(self.camera.clone(), self.hand.clone(), self.config.clone())
+        }
+    }
+
+    /// Whether `joint` carries a marker on the glove.
+    pub fn is_marked(&self, joint: Joint) -> bool {
+        self.marked[joint.index()]
     }
 
     pub fn camera(&self) -> &Camera {
@@ -224,10 +268,18 @@ impl Tracker {
         s.candidates
             .resize(NUM_JOINTS, [(Vector2::zeros(), 0.0); MAX_CANDIDATES]);
         s.counts = [0; NUM_JOINTS];
-        for o in observations {
-            // Finger-only labels (the simple glove) need their own correspondence.
-            let Label::Joint(joint) = o.label else {
-                continue;
+        s.fingers.iter_mut().for_each(FingerCandidates::clear);
+        s.finger_choices = Default::default();
+        for (i, o) in observations.iter().enumerate() {
+            let joint = match o.label {
+                Label::Joint(joint) => joint,
+                Label::Finger(finger) => {
+                    // Sorted onto the finger's points by the correspondence.
+                    if FingerPoints::of(finger, &self.marked) != FingerPoints::default() {
+                        s.fingers[finger.index()].push(Vector2::new(o.u, o.v), o.score, i);
+                    }
+                    continue;
+                }
             };
             let j = joint.index();
             let list = &mut s.candidates[j];
@@ -242,6 +294,7 @@ impl Tracker {
                 list[worst] = entry;
             }
         }
+        s.labelled_counts = s.counts;
     }
 
     /// Targets taking, per point, the candidate nearest `projected` (or the
@@ -315,14 +368,14 @@ impl Tracker {
     fn project_all(&self, pose: &Pose) -> [Vector2<f64>; NUM_JOINTS] {
         let mut kin = Kinematics::default();
         kin.update(&self.hand, pose);
-        self.markers.place(&mut kin);
+        self.marker_model.place(&mut kin);
         kin.markers.map(|p| self.camera.project(&p))
     }
 
     fn fit(&mut self, targets: &Targets, prior: Option<&Prior>, start: &Pose) -> FitResult {
         let problem = Problem {
             hand: &self.hand,
-            markers: &self.markers,
+            markers: &self.marker_model,
             camera: &self.camera,
             targets,
             prior,
@@ -340,13 +393,23 @@ impl Tracker {
             .motion
             .as_ref()?
             .prior(&self.config.prediction, predicted, t);
+        let mut refits = 0;
+        if self.has_finger_candidates() {
+            refits += self.resolve_fingers(&predicted, Some(&prior), false);
+        }
         let mut targets = self.choose(Some(&self.project_all(&predicted)));
         if targets.count() == 0 {
             return None;
         }
         let mut fit = self.fit(&targets, Some(&prior), &predicted);
         let mut iterations = fit.iterations;
-        let mut refits = 0;
+        self.refine_fingers(
+            &mut targets,
+            &mut fit,
+            Some(&prior),
+            &mut iterations,
+            &mut refits,
+        );
         self.settle(
             &mut targets,
             &mut fit,
@@ -359,6 +422,9 @@ impl Tracker {
         outcome.troubled = self.in_trouble(&outcome);
         if outcome.troubled {
             self.refit_from_many(&mut outcome);
+            if self.in_trouble(&outcome) && self.may_reconsider_fingers(&outcome.targets) {
+                self.reconsider_fingers(&mut outcome);
+            }
         }
         // After a restart the prediction is known to be wrong.
         let prior = (!outcome.restarted).then_some(&prior);
@@ -371,12 +437,16 @@ impl Tracker {
 
     /// No prediction: start from scratch.
     fn start(&mut self) -> Option<Outcome> {
+        let fingers = self.has_finger_candidates();
+        if fingers {
+            self.assign_by_reach();
+        }
         let mut targets = self.choose(None);
         let mut iterations = 0;
         let Tracker {
             scratch,
             hand,
-            markers,
+            marker_model,
             camera,
             ..
         } = self;
@@ -384,17 +454,61 @@ impl Tracker {
             &mut scratch.fitter,
             &scratch.fit_config,
             hand,
-            markers,
+            marker_model,
             camera,
             &targets,
             &mut iterations,
         )?;
         let mut refits = 0;
+        if fingers {
+            // The open-hand guess placed the candidates; the fit knows better.
+            refits += self.resolve_fingers(&fit.pose, None, true);
+            let again = self.choose(Some(&self.project_all(&fit.pose)));
+            if again != targets {
+                let refit = self.fit(&again, None, &fit.pose);
+                iterations += refit.iterations;
+                refits += 1;
+                (targets, fit) = (again, refit);
+            }
+            self.refine_fingers(&mut targets, &mut fit, None, &mut iterations, &mut refits);
+        }
         self.settle(&mut targets, &mut fit, None, &mut iterations, &mut refits);
         let mut outcome = Outcome::new(fit, targets, iterations, refits, None);
         self.reject_outliers(&mut outcome, None);
         self.explain_hidden(&mut outcome, None);
         Some(outcome)
+    }
+
+    /// Re-sorts the fingers' candidates by the fitted projection and refits
+    /// while that lowers the cost (the finger counterpart of [`Self::settle`]).
+    fn refine_fingers(
+        &mut self,
+        targets: &mut Targets,
+        fit: &mut FitResult,
+        prior: Option<&Prior>,
+        iterations: &mut u32,
+        refits: &mut u32,
+    ) {
+        if !self.has_finger_candidates() {
+            return;
+        }
+        for _ in 0..2 {
+            let kept = self.scratch.finger_choices;
+            if !self.reassign_fingers(&fit.pose) {
+                break;
+            }
+            let again = self.choose(Some(&self.project_all(&fit.pose)));
+            let refit = self.fit(&again, prior, &fit.pose);
+            *iterations += refit.iterations;
+            *refits += 1;
+            if refit.cost.total() < fit.cost.total() {
+                *targets = again;
+                *fit = refit;
+            } else {
+                self.restore_finger_choices(&kept);
+                break;
+            }
+        }
     }
 
     /// Re-chooses candidates by the fitted projection until the choice is
@@ -471,8 +585,10 @@ impl Tracker {
     fn explain_hidden(&mut self, outcome: &mut Outcome, prior: Option<&Prior>) {
         let weight = self.config.correspondence.hidden_weight;
         // Only unmarked points can contradict; rejected markers were seen.
-        let unmarked: [bool; NUM_JOINTS] =
-            std::array::from_fn(|j| !outcome.targets.has(j) && !outcome.rejected[j]);
+        // Points the glove does not mark say nothing by their absence.
+        let unmarked: [bool; NUM_JOINTS] = std::array::from_fn(|j| {
+            self.marked[j] && !outcome.targets.has(j) && !outcome.rejected[j]
+        });
         if weight <= 0.0 || !unmarked.iter().any(|u| *u) {
             return;
         }
@@ -543,10 +659,10 @@ impl Tracker {
     fn visible_markers(&self, pose: &Pose, asked: &[bool; NUM_JOINTS]) -> [bool; NUM_JOINTS] {
         let mut kin = Kinematics::default();
         kin.update(&self.hand, pose);
-        if self.markers.is_on_joints() {
+        if self.marker_model.is_on_joints() {
             return visible_among(&self.hand, &kin.points, asked);
         }
-        self.markers.place(&mut kin);
+        self.marker_model.place(&mut kin);
         visible_markers_among(&self.hand, &kin.points, &kin.markers, asked)
     }
 
@@ -596,7 +712,7 @@ impl Tracker {
         let Tracker {
             scratch,
             hand,
-            markers,
+            marker_model,
             camera,
             ..
         } = self;
@@ -604,7 +720,7 @@ impl Tracker {
             &mut scratch.fitter,
             &scratch.fit_config,
             hand,
-            markers,
+            marker_model,
             camera,
             &outcome.targets,
             &mut outcome.iterations,
@@ -675,7 +791,7 @@ impl Tracker {
                 let prior = m.prior(&self.config.prediction, predicted, t);
                 let problem = Problem {
                     hand: &self.hand,
-                    markers: &self.markers,
+                    markers: &self.marker_model,
                     camera: &self.camera,
                     targets: &outcome.targets,
                     prior: Some(&prior),
@@ -727,7 +843,7 @@ impl Tracker {
         let targets = Targets::default();
         let problem = Problem {
             hand: &self.hand,
-            markers: &self.markers,
+            markers: &self.marker_model,
             camera: &self.camera,
             targets: &targets,
             prior: None,
@@ -806,6 +922,7 @@ impl Tracker {
                 confidence,
                 refits: outcome.refits,
             },
+            correspondence: self.describe_fingers(),
         }
     }
 }

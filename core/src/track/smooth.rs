@@ -9,10 +9,10 @@
 
 use nalgebra::Vector3;
 
-use super::{Tracker, TrackerConfig};
+use super::Tracker;
 use crate::camera::Camera;
 use crate::descriptor::{Descriptor, Params, Status};
-use crate::model::{HandGeometry, Joint, MarkerModel, NUM_JOINTS, NUM_PARAMS, forward_kinematics};
+use crate::model::{HandGeometry, Joint, NUM_JOINTS, NUM_PARAMS, forward_kinematics};
 use crate::sequence::{Label, Observation};
 
 /// Passes whose points differ by more than this (mean, metres) are in
@@ -20,20 +20,15 @@ use crate::sequence::{Label, Observation};
 const MAX_DISAGREEMENT: f64 = 0.05;
 
 /// Tracks a whole sequence forward and backward and combines the passes.
-/// `frames` holds each frame's timestamp (increasing) and candidates.
-pub fn track_smoothed(
-    camera: &Camera,
-    hand: &HandGeometry,
-    markers: &MarkerModel,
-    config: &TrackerConfig,
-    frames: &[(f64, Vec<Observation>)],
-) -> Vec<Descriptor> {
+/// `setup` is a tracker set up for the recording (camera, hand, glove,
+/// tuning); each pass starts from a fresh copy of it. `frames` holds each
+/// frame's timestamp (increasing) and candidates.
+pub fn track_smoothed(setup: &Tracker, frames: &[(f64, Vec<Observation>)]) -> Vec<Descriptor> {
     let Some(last_t) = frames.last().map(|f| f.0) else {
         return Vec::new();
     };
     let pass = |times: &mut dyn Iterator<Item = (f64, &Vec<Observation>)>| {
-        let mut tracker = Tracker::new(camera.clone(), hand.clone(), config.clone());
-        tracker.set_markers(markers.clone());
+        let mut tracker = setup.fresh();
         times
             .map(|(t, o)| {
                 let d = tracker.track(t, o);
@@ -49,7 +44,7 @@ pub fn track_smoothed(
             .map(|(t, o)| (reversed_time(last_t, *t), o)),
     );
     behind.reverse();
-    combine_passes(camera, hand, ahead, behind, frames)
+    combine_passes(setup.camera(), setup.hand(), ahead, behind, frames)
 }
 
 /// The time a backward pass gives a frame at `t` of a sequence ending at

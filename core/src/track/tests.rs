@@ -255,8 +255,8 @@ fn smoothing_a_noisy_recording_beats_the_causal_track() {
         .collect();
     let config = TrackerConfig::default();
     let mut tracker = Tracker::new(camera.clone(), hand.clone(), config.clone());
+    let smoothed = track_smoothed(&tracker, &frames);
     let causal: Vec<Descriptor> = frames.iter().map(|(t, o)| tracker.track(*t, o)).collect();
-    let smoothed = track_smoothed(&camera, &hand, &MarkerModel::on_joints(), &config, &frames);
     assert_eq!(smoothed.len(), frames.len());
     for (i, d) in smoothed.iter().enumerate() {
         assert_eq!((d.frame, d.t), (i as u64, frames[i].0));
@@ -288,13 +288,8 @@ fn smoothing_keeps_the_pass_that_holds_the_hand_when_the_other_loses_it() {
     for f in frames.iter_mut().skip(36) {
         f.1.clear();
     }
-    let smoothed = track_smoothed(
-        &camera,
-        &hand,
-        &MarkerModel::on_joints(),
-        &TrackerConfig::default(),
-        &frames,
-    );
+    let setup = Tracker::new(camera, hand.clone(), TrackerConfig::default());
+    let smoothed = track_smoothed(&setup, &frames);
     for (i, d) in smoothed.iter().enumerate().take(30) {
         assert_eq!(d.status, Status::Tracking, "frame {i}");
         assert!(mpjpe(d, &hand, &truth[i]) < 2e-3, "frame {i}");

@@ -6,7 +6,7 @@ use axum::Json;
 use axum::extract::{FromRequest, Multipart, Path, Query, Request, State};
 use axum::http::{StatusCode, header};
 use axum::response::IntoResponse;
-use glovetrack_core::Sequence;
+use glovetrack_core::{Sequence, Tracker, TrackerConfig};
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
@@ -135,6 +135,8 @@ fn job_input(
 ) -> Result<JobInput, ApiError> {
     use base64::Engine;
     let hand = sequence.validate()?;
+    let glove = glovetrack_core::detect::Glove::from_spec(&sequence.glove)
+        .map_err(|e| ApiError::Invalid(e.to_string()))?;
     let mut detector = None;
     let mut frames = Vec::with_capacity(sequence.frames.len());
     for (i, frame) in sequence.frames.iter().enumerate() {
@@ -170,13 +172,12 @@ fn job_input(
         };
         frames.push((frame.t, observations));
     }
-    let markers = glovetrack_core::detect::Glove::from_spec(&sequence.glove)
-        .map_err(|e| ApiError::Invalid(e.to_string()))?
-        .marker_model(&hand, detector.is_some());
+    let marker_model = glove.marker_model(&hand, detector.is_some());
+    let mut tracker =
+        Tracker::new(sequence.camera, hand, TrackerConfig::default()).with_markers(&glove.markers);
+    tracker.set_marker_model(marker_model);
     Ok(JobInput {
-        camera: sequence.camera,
-        hand,
-        markers,
+        tracker,
         frames,
         smooth,
     })
