@@ -88,8 +88,10 @@ fn a_tentative_fit_of_one_finger_with_the_rest_held_allocates_nothing() {
     let mut active = glovetrack_core::fit::RIGID;
     active[6 + 12..6 + 16].fill(true);
     let start = Pose::new(Vector3::new(0.02, 0.01, 0.57), base, [0.3; 20]);
+    let markers = Glove::simple().marker_model(&hand, true);
     let problem = Problem {
         hand: &hand,
+        markers: &markers,
         camera: &camera,
         targets: &targets,
         prior: None,
