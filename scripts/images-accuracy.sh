@@ -46,3 +46,6 @@ done
 for case in images joints exact; do
   echo "$case: $($G eval "$dir/$case"-*.json | tail -n 1)"
 done
+for case in images exact; do
+  echo "$case, smoothed: $($G eval --smooth "$dir/$case"-*.json | tail -n 1)"
+done
