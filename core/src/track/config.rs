@@ -37,6 +37,9 @@ pub struct PredictionConfig {
     /// trades a little lag for much less noise from the velocity estimate; the
     /// motion term widens with speed instead ([`Self::speed_share`]).
     pub velocity_share: f64,
+    /// Share of a finger's angle velocities lost each frame in which none of
+    /// its points has a marker: a hidden finger stops drifting. 0 turns it off.
+    pub velocity_decay: f64,
     /// Gaps longer than this (seconds) predict no motion across them.
     pub max_gap: f64,
     /// Motion-term standard deviation of the wrist position, metres.
@@ -56,6 +59,7 @@ impl Default for PredictionConfig {
             model: PredictionModel::ConstantVelocity,
             velocity_gain: 1.5,
             velocity_share: 0.6,
+            velocity_decay: 0.3,
             max_gap: 0.5,
             sigma_position: 0.01,
             sigma_orientation: 0.1,

@@ -88,8 +88,6 @@ struct Scratch {
     /// Candidates per point: pixel and score.
     candidates: Vec<[(Vector2<f64>, f64); MAX_CANDIDATES]>,
     counts: [usize; NUM_JOINTS],
-    /// The last frame's posterior variance per parameter, when it had a motion term.
-    variance: Option<[f64; NUM_PARAMS]>,
     /// How many of each point's candidates name the point itself (the rest
     /// were placed there by the finger correspondence).
     labelled_counts: [usize; NUM_JOINTS],
@@ -213,13 +211,6 @@ impl Tracker {
         self.frames
     }
 
-    /// Posterior variance of each tangent-space parameter after the last
-    /// frame (fit, markers and motion term together); `None` for a frame
-    /// fitted without a motion term or not fitted.
-    pub fn posterior_variance(&self) -> Option<&[f64; NUM_PARAMS]> {
-        self.scratch.variance.as_ref()
-    }
-
     /// Forgets the motion: the next frame starts from scratch.
     pub fn reset(&mut self) {
         self.motion = None;
@@ -231,7 +222,6 @@ impl Tracker {
     pub fn track(&mut self, t: f64, observations: &[Observation]) -> Descriptor {
         let frame = self.frames;
         self.frames += 1;
-        self.scratch.variance = None;
         self.gather(observations);
         self.scratch.fit_config.clone_from(&self.config.fit);
         if let (Some(noise), Some(c)) = (self.noise_px, self.config.status.adaptive_sigma) {
@@ -806,7 +796,6 @@ impl Tracker {
                     ),
                     PredictionModel::Thesis | PredictionModel::Static => None,
                 };
-                self.scratch.variance = variance;
                 let gains = match variance {
                     Some(v) => {
                         std::array::from_fn(|i| 1.0 - v[i] / (prior.sigma[i] * prior.sigma[i]))

@@ -9,6 +9,9 @@ use crate::model::{ANGLES, HandGeometry, NUM_PARAMS, ORIENTATION, Pose, PoseDelt
 /// Smallest position gain the velocity update assumes.
 const MIN_GAIN: f64 = 0.05;
 
+/// Index, among a finger's four angles, of its distal joint (DIP; the thumb's IP).
+const DISTAL: usize = 3;
+
 /// What the tracker knows about the hand's motion.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Motion {
@@ -74,6 +77,16 @@ impl Motion {
                 let alpha = gains[i].clamp(MIN_GAIN, 1.0);
                 // β/α of Benedict–Bordner (β = α²/(2 − α)) times the step, α·residual.
                 self.velocity[i] += config.velocity_gain * alpha / (2.0 - alpha) * innovation[i];
+                // An angle the markers barely determine is carried by its
+                // velocity alone: let that fade rather than drive it on. Not
+                // the distal joints, which move with their neighbour through
+                // the coupling (a term the gain does not count).
+                if i >= ANGLES && (i - ANGLES) % 4 != DISTAL {
+                    self.velocity[i] *= 1.0 - config.velocity_decay * (1.0 - alpha);
+                }
+                if i >= 6 && (i - 6) % 4 != 3 {
+                    self.velocity[i] *= 1.0 - config.velocity_decay * (1.0 - alpha);
+                }
             }
         } else {
             self.previous_velocity = self.velocity;

@@ -12,12 +12,15 @@ use nalgebra::Vector3;
 use super::Tracker;
 use crate::camera::Camera;
 use crate::descriptor::{Descriptor, Params, Status};
-use crate::model::{HandGeometry, Joint, NUM_JOINTS, NUM_PARAMS, forward_kinematics};
+use crate::model::{HandGeometry, Joint, NUM_JOINTS, forward_kinematics};
 use crate::sequence::{Label, Observation};
 
 /// Passes whose points differ by more than this (mean, metres) are in
 /// different basins: the better one is kept rather than their mean.
 const MAX_DISAGREEMENT: f64 = 0.05;
+
+/// Frames after which a pass counts half as much as a long-settled one.
+const SETTLING_FRAMES: f64 = 10.0;
 
 /// Tracks a whole sequence forward and backward and combines the passes.
 /// `setup` is a tracker set up for the recording (camera, hand, glove,
@@ -53,11 +56,12 @@ pub fn reversed_time(last_t: f64, t: f64) -> f64 {
     last_t - t
 }
 
-/// One frame of one pass: its descriptor and the tracker's posterior variance.
+/// One frame of one pass: its descriptor and how many frames the pass had
+/// tracked before it.
 #[derive(Clone, Debug)]
 pub struct PassFrame {
     pub descriptor: Descriptor,
-    pub variance: Option<[f64; NUM_PARAMS]>,
+    pub age: u64,
 }
 
 impl PassFrame {
@@ -65,7 +69,7 @@ impl PassFrame {
     pub fn after(tracker: &Tracker, descriptor: Descriptor) -> PassFrame {
         PassFrame {
             descriptor,
-            variance: tracker.posterior_variance().copied(),
+            age: tracker.frames().saturating_sub(1),
         }
     }
 }
@@ -94,11 +98,11 @@ fn combine(
     hand: &HandGeometry,
     PassFrame {
         descriptor: ahead,
-        variance: ahead_variance,
+        age: ahead_age,
     }: PassFrame,
     PassFrame {
         descriptor: behind,
-        variance: behind_variance,
+        age: behind_age,
     }: PassFrame,
     observations: &[Observation],
 ) -> Descriptor {
@@ -118,14 +122,13 @@ fn combine(
         return kept;
     }
     let (a, b) = (ahead.params.to_pose(), behind.params.to_pose());
-    // Equal shares: the passes' posterior variances describe their
-    // noise but not their lag, and weighing by them measured worse. A pass
-    // on its first frame (no motion term yet, so no variance) counts nothing.
-    let share = match (ahead_variance, behind_variance) {
-        (Some(_), Some(_)) | (None, None) => 0.5,
-        (None, Some(_)) => 1.0,
-        (Some(_), None) => 0.0,
-    };
+    // A pass counts the more the longer it has run: its first frames come
+    // from a start without motion, often in a wrong basin that it then
+    // leaves. (Weighing by the passes' posterior variances measured worse:
+    // they describe the noise, not the lag.)
+    let settled = |age: u64| age as f64 / (age as f64 + SETTLING_FRAMES);
+    let (wa, wb) = (settled(ahead_age), settled(behind_age));
+    let share = if wa + wb > 0.0 { wb / (wa + wb) } else { 0.5 };
     let step = b.minus(&a) * share;
     let mean = a.retract(&step);
     let points = forward_kinematics(hand, &mean);
