@@ -2,7 +2,7 @@
 //! that tallies every allocation made while a fit runs.
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
 
 use glovetrack_core::Camera;
 use glovetrack_core::detect::Glove;
@@ -12,11 +12,21 @@ use nalgebra::{UnitQuaternion, Vector3};
 
 struct Counting;
 
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+thread_local! {
+    /// Per thread, so that tests running side by side do not count each
+    /// other's allocations (a const-initialised cell needs no allocation).
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+/// Allocations made so far on this thread.
+fn allocations() -> usize {
+    ALLOCATIONS.with(Cell::get)
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        // `try_with`: a thread being torn down may still allocate.
+        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
@@ -55,9 +65,9 @@ fn a_fit_of_many_iterations_allocates_nothing() {
     };
     let config = FitConfig::default();
     let mut fitter = Fitter::default();
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let before = allocations();
     let fit = fitter.fit(&config, &problem, &start);
-    let after = ALLOCATIONS.load(Ordering::SeqCst);
+    let after = allocations();
     assert!(
         fit.iterations >= 3,
         "a real fit: {} iterations",
@@ -99,9 +109,9 @@ fn a_tentative_fit_of_one_finger_with_the_rest_held_allocates_nothing() {
     };
     let config = FitConfig::default();
     let mut fitter = Fitter::default();
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let before = allocations();
     let fit = fitter.fit(&config, &problem, &start);
-    let after = ALLOCATIONS.load(Ordering::SeqCst);
+    let after = allocations();
     assert!(
         fit.iterations >= 3,
         "a real fit: {} iterations",
