@@ -6,7 +6,7 @@ use std::cell::Cell;
 
 use glovetrack_core::Camera;
 use glovetrack_core::detect::Glove;
-use glovetrack_core::fit::{ALL_ACTIVE, FitConfig, Fitter, Prior, Problem, Targets};
+use glovetrack_core::fit::{ALL_ACTIVE, FitConfig, FitResult, Fitter, Prior, Problem, Targets};
 use glovetrack_core::model::{HandGeometry, NUM_PARAMS, Pose, forward_kinematics};
 use nalgebra::{UnitQuaternion, Vector3};
 
@@ -37,6 +37,28 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
+/// Fits `problem` from `start` with default settings, asserting that the
+/// fit takes several iterations and allocates nothing on this thread.
+fn fit_without_allocating(problem: &Problem, start: &Pose) -> FitResult {
+    let config = FitConfig::default();
+    let mut fitter = Fitter::default();
+    let before = allocations();
+    let fit = fitter.fit(&config, problem, start);
+    let after = allocations();
+    assert!(
+        fit.iterations >= 3,
+        "a real fit: {} iterations",
+        fit.iterations
+    );
+    assert_eq!(
+        after - before,
+        0,
+        "allocations during a {}-iteration fit",
+        fit.iterations
+    );
+    fit
+}
+
 #[test]
 fn a_fit_of_many_iterations_allocates_nothing() {
     let hand = HandGeometry::default();
@@ -63,22 +85,7 @@ fn a_fit_of_many_iterations_allocates_nothing() {
         prior: Some(&prior),
         active: &ALL_ACTIVE,
     };
-    let config = FitConfig::default();
-    let mut fitter = Fitter::default();
-    let before = allocations();
-    let fit = fitter.fit(&config, &problem, &start);
-    let after = allocations();
-    assert!(
-        fit.iterations >= 3,
-        "a real fit: {} iterations",
-        fit.iterations
-    );
-    assert_eq!(
-        after - before,
-        0,
-        "allocations during a {}-iteration fit",
-        fit.iterations
-    );
+    fit_without_allocating(&problem, &start);
 }
 
 #[test]
@@ -107,20 +114,10 @@ fn a_tentative_fit_of_one_finger_with_the_rest_held_allocates_nothing() {
         prior: None,
         active: &active,
     };
-    let config = FitConfig::default();
-    let mut fitter = Fitter::default();
-    let before = allocations();
-    let fit = fitter.fit(&config, &problem, &start);
-    let after = allocations();
-    assert!(
-        fit.iterations >= 3,
-        "a real fit: {} iterations",
-        fit.iterations
-    );
+    let fit = fit_without_allocating(&problem, &start);
     assert_eq!(
         fit.pose.angles[..12],
         start.angles[..12],
         "held fingers stay"
     );
-    assert_eq!(after - before, 0, "allocations during a tentative fit");
 }

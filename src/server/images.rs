@@ -36,6 +36,20 @@ pub enum ImageFrame<'a> {
 
 /// Splits a raw RGBA message into its timestamp and image.
 pub fn parse_rgba(bytes: &[u8]) -> Result<(f64, ImageFrame<'_>), ApiError> {
+    let (t, width, height) = rgba_header(bytes)?;
+    Ok((
+        t,
+        ImageFrame::Rgba {
+            width,
+            height,
+            pixels: &bytes[RGBA_HEADER_LEN..],
+        },
+    ))
+}
+
+/// The timestamp, width and height of a raw RGBA message, checked against
+/// the length of its pixels.
+fn rgba_header(bytes: &[u8]) -> Result<(f64, u32, u32), ApiError> {
     let header = bytes
         .get(..RGBA_HEADER_LEN)
         .filter(|h| h.starts_with(RGBA_MAGIC))
@@ -59,14 +73,7 @@ pub fn parse_rgba(bytes: &[u8]) -> Result<(f64, ImageFrame<'_>), ApiError> {
             pixels.len()
         )));
     }
-    Ok((
-        t,
-        ImageFrame::Rgba {
-            width,
-            height,
-            pixels,
-        },
-    ))
+    Ok((t, width, height))
 }
 
 /// An image frame owned for its trip to a fitting worker: slices of the
@@ -102,13 +109,16 @@ impl OwnedImage {
         if !is_rgba(&bytes) {
             return Ok((None, OwnedImage::Encoded(bytes)));
         }
-        let (t, width, height) = match parse_rgba(&bytes)? {
-            (t, ImageFrame::Rgba { width, height, .. }) => (t, width, height),
-            (t, ImageFrame::Encoded(_)) => return Ok((Some(t), OwnedImage::Encoded(bytes))),
-        };
+        let (t, image) = OwnedImage::rgba(bytes)?;
+        Ok((Some(t), image))
+    }
+
+    /// A raw RGBA message (an error when it is not one): its timestamp and pixels.
+    pub fn rgba(bytes: Bytes) -> Result<(f64, OwnedImage), ApiError> {
+        let (t, width, height) = rgba_header(&bytes)?;
         let pixels = bytes.slice(RGBA_HEADER_LEN..);
         Ok((
-            Some(t),
+            t,
             OwnedImage::Rgba {
                 width,
                 height,

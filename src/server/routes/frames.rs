@@ -10,7 +10,7 @@ use utoipa::IntoParams;
 use crate::server::AppState;
 use crate::server::error::{ApiError, Problem};
 use crate::server::extract::{is_json, media_type, parse_json, read_body};
-use crate::server::images::{self, OwnedImage};
+use crate::server::images::OwnedImage;
 use crate::server::schemas::{DescriptorDoc, FrameDoc};
 use crate::server::sessions::FrameSource;
 use crate::server::workers::Overflow;
@@ -79,9 +79,8 @@ pub async fn post_frame(
         )?
     } else {
         let (own_t, image) = if media == "application/octet-stream" {
-            // A body that is not raw RGBA gets the header's own complaint.
-            images::parse_rgba(&body)?;
-            OwnedImage::from_message(body)?
+            let (t, image) = OwnedImage::rgba(body)?;
+            (Some(t), image)
         } else {
             (None, OwnedImage::Encoded(body))
         };
