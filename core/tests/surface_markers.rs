@@ -5,7 +5,7 @@
 use glovetrack_core::detect::{Detector, DetectorConfig, Glove};
 use glovetrack_core::model::{MarkerModel, forward_kinematics};
 use glovetrack_core::render::{RenderConfig, Renderer};
-use glovetrack_core::track::START_SHAPES;
+use glovetrack_core::track::{START_SHAPES, track_smoothed};
 use glovetrack_core::{Camera, HandGeometry, Label, Observation, Pose, Tracker, TrackerConfig};
 use nalgebra::{UnitQuaternion, Vector3};
 
@@ -92,4 +92,30 @@ fn surface_markers_track_rendered_frames_far_better_than_markers_on_the_joints()
         // What is left is detection and the model's approximations: millimetres.
         assert!(surface < exact + 0.004, "{surface} vs exact {exact}");
     }
+}
+
+#[test]
+fn a_smoothed_track_of_surface_markers_reports_its_residual_against_the_surface_points() {
+    let hand = HandGeometry::default();
+    let frames = rendered_frames([0.3, 0.0, 0.2], 8);
+    let mut setup = Tracker::new(Camera::vga(), hand.clone(), TrackerConfig::default());
+    setup.set_marker_model(Glove::unique().marker_model(&hand, true));
+    let observed: Vec<(f64, Vec<Observation>)> = frames
+        .iter()
+        .enumerate()
+        .map(|(i, (_, detected, _))| (i as f64 / 30.0, detected.clone()))
+        .collect();
+    let mut causal = setup.fresh();
+    let causal_rms: Vec<f64> = observed
+        .iter()
+        .map(|(t, o)| causal.track(*t, o).quality.rms_px)
+        .collect();
+    let smoothed = track_smoothed(&setup, &observed);
+    let mean = |v: &mut dyn Iterator<Item = f64>| v.sum::<f64>() / frames.len() as f64;
+    let (c, s) = (
+        mean(&mut causal_rms.iter().copied()),
+        mean(&mut smoothed.iter().map(|d| d.quality.rms_px)),
+    );
+    // Measured against the joints instead, the surface offsets (3-6 px) would dominate.
+    assert!(s < c + 1.0, "smoothed RMS {s} px vs causal {c} px");
 }

@@ -194,13 +194,7 @@ impl Run {
             return Vec::new();
         };
         behind.reverse();
-        combine_passes(
-            self.tracker.camera(),
-            self.tracker.hand(),
-            ahead,
-            behind,
-            &self.frames,
-        )
+        combine_passes(&self.tracker, ahead, behind, &self.frames)
     }
 }
 

@@ -10,9 +10,8 @@
 use nalgebra::Vector3;
 
 use super::Tracker;
-use crate::camera::Camera;
 use crate::descriptor::{Descriptor, Params, Status};
-use crate::model::{HandGeometry, Joint, NUM_JOINTS, forward_kinematics};
+use crate::model::{Joint, NUM_JOINTS, forward_kinematics};
 use crate::sequence::{Label, Observation};
 
 /// Passes whose points differ by more than this (mean, metres) are in
@@ -47,7 +46,7 @@ pub fn track_smoothed(setup: &Tracker, frames: &[(f64, Vec<Observation>)]) -> Ve
             .map(|(t, o)| (reversed_time(last_t, *t), o)),
     );
     behind.reverse();
-    combine_passes(setup.camera(), setup.hand(), ahead, behind, frames)
+    combine_passes(setup, ahead, behind, frames)
 }
 
 /// The time a backward pass gives a frame at `t` of a sequence ending at
@@ -75,11 +74,10 @@ impl PassFrame {
 }
 
 /// Combines a forward and a backward pass, both given in frame order, over
-/// the frames they tracked. The descriptors keep the forward pass's frame
-/// numbers and timestamps.
+/// the frames they tracked with trackers set up as `setup`. The descriptors
+/// keep the forward pass's frame numbers and timestamps.
 pub fn combine_passes(
-    camera: &Camera,
-    hand: &HandGeometry,
+    setup: &Tracker,
     ahead: Vec<PassFrame>,
     behind: Vec<PassFrame>,
     frames: &[(f64, Vec<Observation>)],
@@ -88,14 +86,13 @@ pub fn combine_passes(
         .into_iter()
         .zip(behind)
         .zip(frames)
-        .map(|((a, b), (_, observations))| combine(camera, hand, a, b, observations))
+        .map(|((a, b), (_, observations))| combine(setup, a, b, observations))
         .collect()
 }
 
 /// One frame from its two passes: their mean when they agree, else the better.
 fn combine(
-    camera: &Camera,
-    hand: &HandGeometry,
+    setup: &Tracker,
     PassFrame {
         descriptor: ahead,
         age: ahead_age,
@@ -131,14 +128,18 @@ fn combine(
     let share = if wa + wb > 0.0 { wb / (wa + wb) } else { 0.5 };
     let step = b.minus(&a) * share;
     let mean = a.retract(&step);
-    let points = forward_kinematics(hand, &mean);
-    let projected = points.map(|p| camera.project(&p));
+    let points = forward_kinematics(setup.hand(), &mean);
     let mut out = ahead;
     out.status = better(out.status, behind.status);
     out.joints = points.map(|p| [p.x, p.y, p.z]);
-    out.projected = projected.map(|uv| [uv.x, uv.y]);
+    out.projected = points.map(|p| {
+        let uv = setup.camera().project(&p);
+        [uv.x, uv.y]
+    });
     out.params = Params::from_pose(&mean);
-    out.quality.rms_px = rms_to_nearest(&out.used, &projected, observations);
+    // Against the markers where the marker model puts them, as the passes' own RMS.
+    let markers = setup.project_all(&mean);
+    out.quality.rms_px = rms_to_nearest(&out.used, &markers, observations);
     out.quality.iterations += behind.quality.iterations;
     out.quality.refits += behind.quality.refits;
     // How far apart the passes were: what the smoothing had to reconcile.
