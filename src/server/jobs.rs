@@ -164,7 +164,8 @@ impl Run {
             return fit_frame(&mut self.tracker, *t, observations, FrameSource::Job).map(Some);
         };
         if k == n {
-            // The backward pass starts with no motion known.
+            // The backward pass starts with no motion known, and with what the
+            // forward pass learned of the hand (as `track_smoothed`).
             self.tracker = self.tracker.fresh();
         }
         let (pass, index, t) = if k < n {

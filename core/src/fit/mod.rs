@@ -7,9 +7,13 @@
 //! that is reused across frames, so an iteration never allocates.
 
 mod config;
+mod proportions;
 mod residuals;
 
 pub use config::{FitConfig, RobustLoss, Stabilisers};
+pub use proportions::{
+    Keyframe, LogProportions, ProportionsFit, ProportionsProblem, fit_proportions,
+};
 
 use nalgebra::{SMatrix, SVector, Vector2};
 use serde::{Deserialize, Serialize};
@@ -25,7 +29,7 @@ pub type Hessian = SMatrix<f64, NUM_PARAMS, NUM_PARAMS>;
 pub type Gradient = SVector<f64, NUM_PARAMS>;
 
 /// The observed point each joint is fitted to (at most one per joint).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Targets {
     /// Observed pixel per joint.
     pub uv: [Vector2<f64>; NUM_JOINTS],
@@ -255,6 +259,19 @@ impl Fitter {
         (out, if n > 0 { (sum / n as f64).sqrt() } else { 0.0 })
     }
 
+    /// The Gauss–Newton normal equations (JᵀJ, Jᵀr) of the whole cost at `pose`.
+    pub fn normal_equations(
+        &mut self,
+        config: &FitConfig,
+        problem: &Problem,
+        pose: &Pose,
+    ) -> (&Hessian, &Gradient) {
+        let [hess, _] = &mut self.hess;
+        let [grad, _] = &mut self.grad;
+        linearize(&mut self.kin, config, problem, pose, Some((hess, grad)));
+        (hess, grad)
+    }
+
     /// Posterior variance of each tangent-space parameter at `pose`: the
     /// diagonal of (JᵀJ)⁻¹, in the units the problem's residuals assume.
     /// `None` where the system is singular.
@@ -264,9 +281,7 @@ impl Fitter {
         problem: &Problem,
         pose: &Pose,
     ) -> Option<[f64; NUM_PARAMS]> {
-        let [hess, _] = &mut self.hess;
-        let [grad, _] = &mut self.grad;
-        linearize(&mut self.kin, config, problem, pose, Some((hess, grad)));
+        let (hess, _) = self.normal_equations(config, problem, pose);
         Some(inverse_diagonal(&hess.cholesky()?.unpack()))
     }
 

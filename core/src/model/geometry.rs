@@ -88,7 +88,26 @@ pub struct HandGeometry {
     pub bones: [[f64; 3]; 5],
     /// Range limits per angle `[lo, hi]`, radians.
     pub limits: [[f64; 2]; NUM_ANGLES],
+    /// Where the proportions come from: the tracker learns assumed ones.
+    #[serde(default)]
+    pub proportions: Proportions,
 }
+
+/// Where a hand's proportions come from.
+#[derive(Copy, Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Proportions {
+    /// The default hand's, scaled to a length.
+    #[default]
+    Assumed,
+    /// Measured: reference joints or named bone lengths.
+    Measured,
+    /// Estimated from tracked frames (see [`HandGeometry::with_proportions`]).
+    Learned,
+}
+
+/// Number of proportion factors: palm length, palm width and the 15 bones.
+pub const NUM_PROPORTIONS: usize = 17;
 
 /// Why a hand description cannot be used.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -181,7 +200,38 @@ impl HandGeometry {
         if bones.iter().flatten().any(|&b| b < 0.002) {
             return Err(GeometryError::Degenerate("a bone is shorter than 2 mm"));
         }
-        Ok(HandGeometry::assemble(handedness, palm, bones))
+        Ok(HandGeometry {
+            proportions: Proportions::Measured,
+            ..HandGeometry::assemble(handedness, palm, bones)
+        })
+    }
+
+    /// This hand with its palm stretched by `factors[0]` along the hand
+    /// (wrist to knuckles) and `factors[1]` across, and bone `c·3 + k` by
+    /// `factors[2 + c·3 + k]`, then scaled back to this hand's length: the
+    /// length is what the user gave, the proportions are what tracking learns.
+    pub fn with_proportions(&self, factors: &[f64; NUM_PROPORTIONS]) -> HandGeometry {
+        let palm = self
+            .palm
+            .map(|p| Vector3::new(p.x * factors[0], p.y, p.z * factors[1]));
+        let mut bones = self.bones;
+        for (c, chain) in bones.iter_mut().enumerate() {
+            for (k, bone) in chain.iter_mut().enumerate() {
+                *bone *= factors[2 + 3 * c + k];
+            }
+        }
+        let stretched =
+            palm[Finger::Middle.index()].norm() + bones[Finger::Middle.index()].iter().sum::<f64>();
+        let scale = self.hand_length() / stretched;
+        HandGeometry {
+            limits: self.limits,
+            proportions: Proportions::Learned,
+            ..HandGeometry::assemble(
+                self.handedness,
+                palm.map(|p| p * scale),
+                bones.map(|b| b.map(|l| l * scale)),
+            )
+        }
     }
 
     /// Overrides bone lengths by name (`index_proximal`, ..., see [`BONE_NAMES`]).
@@ -199,6 +249,7 @@ impl HandGeometry {
                 return Err(GeometryError::Dimension(name.to_string()));
             }
             self.bones[slot.0][slot.1] = value;
+            self.proportions = Proportions::Measured;
         }
         Ok(self)
     }
@@ -229,6 +280,7 @@ impl HandGeometry {
             chain_frames,
             bones,
             limits: LIMITS_DEG.map(|l| l.map(f64::to_radians)),
+            proportions: Proportions::Assumed,
         }
     }
 

@@ -8,7 +8,9 @@ mod markers;
 pub mod occlusion;
 mod pose;
 
-pub use geometry::{BONE_NAMES, DEFAULT_HAND_LENGTH, GeometryError, HandGeometry};
+pub use geometry::{
+    BONE_NAMES, DEFAULT_HAND_LENGTH, GeometryError, HandGeometry, NUM_PROPORTIONS, Proportions,
+};
 pub use joints::{
     ANGLE_NAMES, Finger, Handedness, Joint, NUM_ANGLES, NUM_JOINTS, NUM_PARAMS, angle_index,
 };

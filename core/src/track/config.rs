@@ -12,6 +12,54 @@ pub struct TrackerConfig {
     pub prediction: PredictionConfig,
     pub correspondence: CorrespondenceConfig,
     pub status: StatusConfig,
+    pub proportions: ProportionsConfig,
+}
+
+/// Learning the hand's proportions while tracking, when they were only
+/// assumed (a `hand_length`, or nothing): well-fitted frames of varied shape
+/// are kept as keyframes and the palm and bones refitted over them
+/// ([`crate::fit::fit_proportions`]). Measured hands are left as they are.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ProportionsConfig {
+    /// Learn proportions that were assumed.
+    pub learn: bool,
+    /// Keyframes before the first fit; each later fit waits for twice as many.
+    pub first_fit_keyframes: usize,
+    /// Keyframes kept at most; the last fit uses this many.
+    pub max_keyframes: usize,
+    /// Used markers a frame needs to become a keyframe.
+    pub min_markers: usize,
+    /// How far (radians, joint angles and orientation together) a frame's
+    /// pose must be from every keyframe to become one.
+    pub min_spread: f64,
+    /// Standard deviation of each learned factor's logarithm around the assumed hand.
+    pub prior_sigma: f64,
+    /// Marker noise the fit assumes at least, pixels.
+    pub min_sigma_px: f64,
+    /// Frames fitted worse than this (marker RMS, pixels) do not become
+    /// keyframes. On noisy markers a fit over poses and proportions together
+    /// favours the proportions that let the poses absorb the noise, and does
+    /// worse than the assumed hand, so noisy input keeps it.
+    pub max_rms_px: f64,
+    /// Cap on the iterations of one fit.
+    pub max_iterations: u32,
+}
+
+impl Default for ProportionsConfig {
+    fn default() -> Self {
+        ProportionsConfig {
+            learn: true,
+            first_fit_keyframes: 8,
+            max_keyframes: 32,
+            min_markers: 16,
+            min_spread: 0.35,
+            prior_sigma: 0.1,
+            min_sigma_px: 1.0,
+            max_rms_px: 0.75,
+            max_iterations: 6,
+        }
+    }
 }
 
 /// How the next frame's parameters are predicted (SPEC §5.4).

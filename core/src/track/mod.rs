@@ -4,11 +4,13 @@
 mod config;
 mod correspondence;
 mod predict;
+mod proportions;
 mod smooth;
 mod start;
 
 pub use config::{
-    CorrespondenceConfig, PredictionConfig, PredictionModel, StatusConfig, TrackerConfig,
+    CorrespondenceConfig, PredictionConfig, PredictionModel, ProportionsConfig, StatusConfig,
+    TrackerConfig,
 };
 pub use predict::Motion;
 pub use smooth::{PassFrame, combine_passes, reversed_time, track_smoothed};
@@ -75,6 +77,9 @@ pub struct Tracker {
     /// Running estimate of the marker RMS while tracking, pixels: the
     /// frame's own noise level, against which trouble is judged.
     noise_px: Option<f64>,
+    /// Keyframes and factors for learning assumed proportions.
+    #[serde(default)]
+    learning: proportions::ProportionLearning,
     #[serde(skip)]
     scratch: Scratch,
 }
@@ -153,6 +158,7 @@ impl Tracker {
             last_supported: f64::MIN,
             noise_px: None,
             hidden_tried: [(0, 0); 5],
+            learning: Default::default(),
             scratch: Scratch::default(),
         }
     }
@@ -198,6 +204,7 @@ impl Tracker {
         &self.camera
     }
 
+    /// The hand as tracked: the one given, or with the proportions learned so far.
     pub fn hand(&self) -> &HandGeometry {
         &self.hand
     }
@@ -769,6 +776,7 @@ impl Tracker {
                 Some(n) if rms < self.config.status.noise_gate * n => Some(n + rate * (rms - n)),
                 keep => keep,
             };
+            self.learn_proportions(outcome);
         }
         if status == Status::Lost {
             self.motion = None;

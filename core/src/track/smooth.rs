@@ -23,30 +23,37 @@ const SETTLING_FRAMES: f64 = 10.0;
 
 /// Tracks a whole sequence forward and backward and combines the passes.
 /// `setup` is a tracker set up for the recording (camera, hand, glove,
-/// tuning); each pass starts from a fresh copy of it. `frames` holds each
+/// tuning); the forward pass starts from a fresh copy of it, the backward
+/// pass from a fresh copy of the forward one (which may have learned the
+/// hand's proportions), and the passes are combined with the hand as the
+/// backward pass ends. `frames` holds each
 /// frame's timestamp (increasing) and candidates.
 pub fn track_smoothed(setup: &Tracker, frames: &[(f64, Vec<Observation>)]) -> Vec<Descriptor> {
     let Some(last_t) = frames.last().map(|f| f.0) else {
         return Vec::new();
     };
-    let pass = |times: &mut dyn Iterator<Item = (f64, &Vec<Observation>)>| {
-        let mut tracker = setup.fresh();
+    let pass = |tracker: &mut Tracker,
+                times: &mut dyn Iterator<Item = (f64, &Vec<Observation>)>| {
         times
             .map(|(t, o)| {
                 let d = tracker.track(t, o);
-                PassFrame::after(&tracker, d)
+                PassFrame::after(tracker, d)
             })
             .collect::<Vec<_>>()
     };
-    let ahead = pass(&mut frames.iter().map(|(t, o)| (*t, o)));
+    let mut tracker = setup.fresh();
+    let ahead = pass(&mut tracker, &mut frames.iter().map(|(t, o)| (*t, o)));
+    // The backward pass starts with what the forward one learned of the hand.
+    let mut tracker = tracker.fresh();
     let mut behind = pass(
+        &mut tracker,
         &mut frames
             .iter()
             .rev()
             .map(|(t, o)| (reversed_time(last_t, *t), o)),
     );
     behind.reverse();
-    combine_passes(setup, ahead, behind, frames)
+    combine_passes(&tracker, ahead, behind, frames)
 }
 
 /// The time a backward pass gives a frame at `t` of a sequence ending at

@@ -296,3 +296,88 @@ fn smoothing_keeps_the_pass_that_holds_the_hand_when_the_other_loses_it() {
     }
     assert_ne!(smoothed[39].status, Status::Tracking);
 }
+
+/// Tracks `frames` frames of [`path`] seen with `noise` px of noise on the
+/// markers of `truth`, by a tracker that knows `known`; returns the tracker
+/// and the mean MPJPE against `truth`, metres.
+fn track_path(
+    truth: &HandGeometry,
+    known: HandGeometry,
+    config: TrackerConfig,
+    noise: f64,
+    frames: usize,
+) -> (Tracker, f64) {
+    let camera = Camera::vga();
+    let mut rng = ChaCha8Rng::seed_from_u64(31);
+    let mut tracker = Tracker::new(camera.clone(), known, config);
+    let total: f64 = (0..frames)
+        .map(|i| {
+            let pose = path(i, 30.0);
+            let d = tracker.track(
+                i as f64 / 30.0,
+                &markers(truth, &camera, &pose, noise, &mut rng),
+            );
+            mpjpe(&d, truth, &pose)
+        })
+        .sum();
+    (tracker, total / frames as f64)
+}
+
+/// Largest bone length difference between two hands, metres.
+fn worst_bone(a: &HandGeometry, b: &HandGeometry) -> f64 {
+    a.bones
+        .iter()
+        .flatten()
+        .zip(b.bones.iter().flatten())
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+}
+
+/// Another person's hand: the default one with its palm and bones stretched
+/// by up to 7 %, at the same length.
+fn another_hand() -> HandGeometry {
+    let mut rng = ChaCha8Rng::seed_from_u64(32);
+    let factors = std::array::from_fn(|_| 1.0 + rng.random_range(-0.07..0.07));
+    HandGeometry {
+        proportions: crate::model::Proportions::Measured,
+        ..HandGeometry::from_hand_length(0.18, Handedness::Right)
+            .unwrap()
+            .with_proportions(&factors)
+    }
+}
+
+#[test]
+fn an_assumed_hand_learns_its_proportions_from_exact_markers() {
+    let truth = another_hand();
+    let assumed = HandGeometry::from_hand_length(truth.hand_length(), Handedness::Right).unwrap();
+    let mut fixed = TrackerConfig::default();
+    fixed.proportions.learn = false;
+    let (_, kept) = track_path(&truth, assumed.clone(), fixed, 0.0, 240);
+    let (tracker, learned) =
+        track_path(&truth, assumed.clone(), TrackerConfig::default(), 0.0, 240);
+    assert_eq!(
+        tracker.hand().proportions,
+        crate::model::Proportions::Learned
+    );
+    assert!(
+        worst_bone(tracker.hand(), &truth) < 0.5 * worst_bone(&assumed, &truth),
+        "bones off by {} m, assumed {} m",
+        worst_bone(tracker.hand(), &truth),
+        worst_bone(&assumed, &truth)
+    );
+    assert!((tracker.hand().hand_length() - truth.hand_length()).abs() < 1e-9);
+    assert!(
+        learned < 0.7 * kept,
+        "MPJPE learned {learned} m, assumed {kept} m"
+    );
+}
+
+#[test]
+fn measured_hands_and_noisy_markers_leave_the_proportions_as_they_are() {
+    let truth = another_hand();
+    let (tracker, _) = track_path(&truth, truth.clone(), TrackerConfig::default(), 0.0, 120);
+    assert_eq!(tracker.hand(), &truth);
+    let assumed = HandGeometry::from_hand_length(truth.hand_length(), Handedness::Right).unwrap();
+    let (tracker, _) = track_path(&truth, assumed.clone(), TrackerConfig::default(), 2.0, 120);
+    assert_eq!(tracker.hand(), &assumed);
+}

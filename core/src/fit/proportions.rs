@@ -1,0 +1,401 @@
+//! Learning a hand's proportions from tracked frames: the palm's length and
+//! width and the 15 bone lengths, relative to an assumed hand, with its
+//! length held to the one the user gave.
+//!
+//! The cost is the tracker's own, summed over keyframes, each at its best
+//! pose for the proportions tried: F(θ) = Σₖ minₚ Cₖ(p; θ) + ½|θ/σ|², with θ
+//! the log factors. The poses are eliminated (variable projection): each
+//! step refits every keyframe with the ordinary [`Fitter`], its gradient is
+//! exact by the envelope theorem (Σₖ Jθᵀr at the refitted poses), and its
+//! Gauss–Newton matrix uses the reduced Jacobian Jθ − Jₚ·Hₚₚ⁻¹·JₚᵀJθ, so a
+//! bone that only trades against a joint angle is not mistaken for a
+//! measured one. Jθ is by forward differences: a factor changes every point
+//! of the hand at once, and 17 forward passes cost less than the bookkeeping
+//! of its analytic form.
+//!
+//! Runs a few times per session, not per frame: it allocates its small
+//! buffers once per call.
+
+use nalgebra::{SMatrix, SVector};
+use serde::{Deserialize, Serialize};
+
+use super::{ALL_ACTIVE, FitConfig, Fitter, Problem, Targets};
+use crate::camera::Camera;
+use crate::model::{
+    HandGeometry, Kinematics, MarkerModel, NUM_JOINTS, NUM_PARAMS, NUM_PROPORTIONS, Pose,
+};
+
+/// Rows of one frame's marker residuals (two per point).
+const ROWS: usize = 2 * NUM_JOINTS;
+
+/// Forward-difference step on a log factor.
+const STEP: f64 = 1e-5;
+
+/// Log proportion factors, in [`HandGeometry::with_proportions`] order.
+pub type LogProportions = [f64; NUM_PROPORTIONS];
+
+/// One tracked frame kept for learning proportions: its markers and the
+/// pose they were fitted at.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Keyframe {
+    pub targets: Targets,
+    pub pose: Pose,
+}
+
+/// What a proportions fit did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ProportionsFit {
+    /// The cost F at the start and at the end (σ² units, ½ per unit).
+    pub cost_before: f64,
+    pub cost_after: f64,
+    /// Accepted steps.
+    pub steps: u32,
+}
+
+/// Everything a proportions fit needs besides the keyframes.
+#[derive(Clone, Copy, Debug)]
+pub struct ProportionsProblem<'a> {
+    /// The assumed hand the factors apply to (and whose length is kept).
+    pub base: &'a HandGeometry,
+    pub markers: &'a MarkerModel,
+    pub camera: &'a Camera,
+    /// The per-frame fit (marker noise, robust loss, limits, couplings).
+    pub fit: &'a FitConfig,
+    /// Standard deviation of each log factor around the assumed hand.
+    pub prior_sigma: f64,
+    /// Which factors may change (a bone whose ends carry no markers keeps
+    /// its assumed length: nothing measures it apart from its neighbour).
+    pub free: &'a [bool; NUM_PROPORTIONS],
+    /// Cap on Levenberg–Marquardt iterations.
+    pub max_iterations: u32,
+}
+
+/// Minimises F from `theta`, updating `theta` and the keyframes' poses in
+/// place. Never makes F worse: a step is taken only if the refits confirm it.
+pub fn fit_proportions(
+    fitter: &mut Fitter,
+    problem: &ProportionsProblem,
+    keyframes: &mut [Keyframe],
+    theta: &mut LogProportions,
+) -> ProportionsFit {
+    let mut hand = problem.base.with_proportions(&theta.map(f64::exp));
+    let mut poses: Vec<Pose> = keyframes.iter().map(|k| k.pose).collect();
+    let mut cost =
+        refit_all(fitter, problem, &hand, keyframes, &mut poses) + prior_cost(problem, theta);
+    let cost_before = cost;
+    for (k, pose) in keyframes.iter_mut().zip(&poses) {
+        k.pose = *pose;
+    }
+    let mut lambda = 1e-3;
+    let mut steps = 0;
+    let mut kin = Kinematics::default();
+    for _ in 0..problem.max_iterations {
+        let (a, g) = normal_equations(fitter, &mut kin, problem, &hand, keyframes, theta);
+        let mut damped = a;
+        for i in 0..NUM_PROPORTIONS {
+            damped[(i, i)] += lambda * a[(i, i)].max(1e-9);
+        }
+        let Some(chol) = damped.cholesky() else {
+            lambda *= 4.0;
+            continue;
+        };
+        let mut step = -chol.solve(&g);
+        for (s, free) in step.iter_mut().zip(problem.free) {
+            if !free {
+                *s = 0.0;
+            }
+        }
+        let candidate: LogProportions = std::array::from_fn(|i| theta[i] + step[i]);
+        let candidate_hand = problem.base.with_proportions(&candidate.map(f64::exp));
+        let new_cost = refit_all(fitter, problem, &candidate_hand, keyframes, &mut poses)
+            + prior_cost(problem, &candidate);
+        if new_cost < cost {
+            let decrease = cost - new_cost;
+            *theta = candidate;
+            hand = candidate_hand;
+            for (k, pose) in keyframes.iter_mut().zip(&poses) {
+                k.pose = *pose;
+            }
+            cost = new_cost;
+            steps += 1;
+            lambda = (lambda / 3.0).max(1e-7);
+            if decrease < 1e-4 * cost || step.amax() < 1e-4 {
+                break;
+            }
+        } else {
+            lambda *= 4.0;
+            if lambda > 1e6 {
+                break;
+            }
+        }
+    }
+    ProportionsFit {
+        cost_before,
+        cost_after: cost,
+        steps,
+    }
+}
+
+/// ½|θ/σ|².
+fn prior_cost(problem: &ProportionsProblem, theta: &LogProportions) -> f64 {
+    0.5 * theta.iter().map(|t| t * t).sum::<f64>() / (problem.prior_sigma * problem.prior_sigma)
+}
+
+/// Refits every keyframe for `hand`, starting from the keyframe's pose;
+/// writes the poses to `poses` and returns Σₖ Cₖ.
+fn refit_all(
+    fitter: &mut Fitter,
+    problem: &ProportionsProblem,
+    hand: &HandGeometry,
+    keyframes: &[Keyframe],
+    poses: &mut [Pose],
+) -> f64 {
+    keyframes
+        .iter()
+        .zip(poses.iter_mut())
+        .map(|(k, pose)| {
+            let fit = fitter.fit(
+                problem.fit,
+                &frame_problem(problem, hand, &k.targets),
+                &k.pose,
+            );
+            *pose = fit.pose;
+            fit.cost.total()
+        })
+        .sum()
+}
+
+fn frame_problem<'a>(
+    problem: &ProportionsProblem<'a>,
+    hand: &'a HandGeometry,
+    targets: &'a Targets,
+) -> Problem<'a> {
+    Problem {
+        hand,
+        markers: problem.markers,
+        camera: problem.camera,
+        targets,
+        prior: None,
+        active: &ALL_ACTIVE,
+    }
+}
+
+/// The damped system's parts: Σ JrᵀJr + I/σ² and Σ Jθᵀr + θ/σ².
+fn normal_equations(
+    fitter: &mut Fitter,
+    kin: &mut Kinematics,
+    problem: &ProportionsProblem,
+    hand: &HandGeometry,
+    keyframes: &[Keyframe],
+    theta: &LogProportions,
+) -> (
+    SMatrix<f64, NUM_PROPORTIONS, NUM_PROPORTIONS>,
+    SVector<f64, NUM_PROPORTIONS>,
+) {
+    let nudged: Vec<HandGeometry> = (0..NUM_PROPORTIONS)
+        .map(|i| {
+            let mut t = *theta;
+            t[i] += STEP;
+            problem.base.with_proportions(&t.map(f64::exp))
+        })
+        .collect();
+    let inv_var = 1.0 / (problem.prior_sigma * problem.prior_sigma);
+    let mut a = SMatrix::<f64, NUM_PROPORTIONS, NUM_PROPORTIONS>::identity() * inv_var;
+    let mut g = SVector::<f64, NUM_PROPORTIONS>::from_column_slice(theta) * inv_var;
+    let inv_sigma = 1.0 / problem.fit.marker_sigma_px;
+    for key in keyframes {
+        let frame = frame_problem(problem, hand, &key.targets);
+        let (hess, _) = fitter.normal_equations(problem.fit, &frame, &key.pose);
+        let mut h_pp = *hess;
+        for i in 0..NUM_PARAMS {
+            h_pp[(i, i)] += 1e-9;
+        }
+        let Some(h_pp) = h_pp.cholesky() else {
+            continue;
+        };
+        // Marker residuals and their pose Jacobian at the keyframe, weighted
+        // as the fit weighs them (target weight, noise, robust loss).
+        kin.update(hand, &key.pose);
+        problem.markers.place(kin);
+        let mut r = SVector::<f64, ROWS>::zeros();
+        let mut j_pose = SMatrix::<f64, ROWS, NUM_PARAMS>::zeros();
+        let mut row_scale = [0.0; NUM_JOINTS];
+        let mut uv0 = [nalgebra::Vector2::zeros(); NUM_JOINTS];
+        for j in (0..NUM_JOINTS).filter(|&j| key.targets.has(j)) {
+            let (uv, proj) = problem.camera.project_with_jacobian(&kin.markers[j]);
+            let scale = key.targets.weight[j].sqrt() * inv_sigma;
+            let res = (uv - key.targets.uv[j]) * scale;
+            let (_, drho) = problem.fit.robust_loss.apply(res.norm_squared());
+            let s = scale * drho.sqrt();
+            row_scale[j] = s;
+            uv0[j] = uv;
+            r.fixed_rows_mut::<2>(2 * j)
+                .copy_from(&((uv - key.targets.uv[j]) * s));
+            j_pose
+                .fixed_view_mut::<2, NUM_PARAMS>(2 * j, 0)
+                .copy_from(&(proj * kin.dense_marker_jacobian(j) * s));
+        }
+        let mut j_shape = SMatrix::<f64, ROWS, NUM_PROPORTIONS>::zeros();
+        for (i, nudged_hand) in nudged.iter().enumerate() {
+            kin.update(nudged_hand, &key.pose);
+            problem.markers.place(kin);
+            for j in (0..NUM_JOINTS).filter(|&j| key.targets.has(j)) {
+                let d = (problem.camera.project(&kin.markers[j]) - uv0[j]) * (row_scale[j] / STEP);
+                j_shape.fixed_view_mut::<2, 1>(2 * j, i).copy_from(&d);
+            }
+        }
+        // The poses follow the proportions: dp/dθ = −Hₚₚ⁻¹·JₚᵀJθ.
+        let follow = h_pp.solve(&(j_pose.transpose() * j_shape));
+        let reduced = j_shape - j_pose * follow;
+        a += reduced.transpose() * reduced;
+        g += j_shape.transpose() * r;
+    }
+    for i in (0..NUM_PROPORTIONS).filter(|&i| !problem.free[i]) {
+        a.row_mut(i).fill(0.0);
+        a.column_mut(i).fill(0.0);
+        a[(i, i)] = 1.0;
+        g[i] = 0.0;
+    }
+    (a, g)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{Handedness, NUM_ANGLES, forward_kinematics};
+    use nalgebra::{UnitQuaternion, Vector3};
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// Keyframes of `truth` seen exactly, each fitted (as a tracker would have)
+    /// with the `assumed` hand.
+    fn keyframes_of(truth: &HandGeometry, assumed: &HandGeometry, n: usize) -> Vec<Keyframe> {
+        let camera = Camera::vga();
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut fitter = Fitter::default();
+        (0..n)
+            .map(|_| {
+                // Natural shapes: DIP flexion follows ⅔ of PIP, as the fit's stabiliser expects.
+                let mut angles = [0.0; NUM_ANGLES];
+                for finger in angles.chunks_mut(4) {
+                    finger[0] = rng.random_range(-0.15..0.15);
+                    finger[1] = rng.random_range(0.0..0.9);
+                    finger[2] = rng.random_range(0.0..1.2);
+                    finger[3] = finger[2] * 2.0 / 3.0;
+                }
+                let q = UnitQuaternion::from_euler_angles(
+                    rng.random_range(-0.6..0.6) - 1.57,
+                    rng.random_range(-0.6..0.6),
+                    rng.random_range(-0.6..0.6),
+                );
+                let pose = Pose::new(Vector3::new(0.0, 0.0, 0.45), q, angles);
+                let mut targets = Targets::default();
+                for (j, p) in forward_kinematics(truth, &pose).iter().enumerate() {
+                    targets.set(j, camera.project(p), 1.0);
+                }
+                let problem = Problem {
+                    hand: assumed,
+                    markers: &MarkerModel::on_joints(),
+                    camera: &camera,
+                    targets: &targets,
+                    prior: None,
+                    active: &ALL_ACTIVE,
+                };
+                let fitted = fitter.fit(&FitConfig::default(), &problem, &pose).pose;
+                Keyframe {
+                    targets,
+                    pose: fitted,
+                }
+            })
+            .collect()
+    }
+
+    fn bone_error(a: &HandGeometry, b: &HandGeometry) -> f64 {
+        a.bones
+            .iter()
+            .flatten()
+            .zip(b.bones.iter().flatten())
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn proportions_are_learned_from_exact_keyframes_of_another_hand() {
+        let assumed = HandGeometry::from_hand_length(0.185, Handedness::Right).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let true_factors: [f64; NUM_PROPORTIONS] =
+            std::array::from_fn(|_| 1.0 + rng.random_range(-0.08..0.08));
+        let truth = assumed.with_proportions(&true_factors);
+        let mut keyframes = keyframes_of(&truth, &assumed, 12);
+        let camera = Camera::vga();
+        let markers = MarkerModel::on_joints();
+        let problem = ProportionsProblem {
+            base: &assumed,
+            markers: &markers,
+            camera: &camera,
+            fit: &FitConfig::default(),
+            prior_sigma: 0.1,
+            free: &[true; NUM_PROPORTIONS],
+            max_iterations: 20,
+        };
+        let mut theta = [0.0; NUM_PROPORTIONS];
+        let before = bone_error(&assumed, &truth);
+        let fit = fit_proportions(&mut Fitter::default(), &problem, &mut keyframes, &mut theta);
+        let learned = assumed.with_proportions(&theta.map(f64::exp));
+        let after = bone_error(&learned, &truth);
+        assert!(fit.cost_after < 0.1 * fit.cost_before, "{fit:?}");
+        assert!(
+            after < 0.25 * before && after < 1.5e-3,
+            "bones off by {after} m (assumed: {before} m)"
+        );
+        assert!((learned.hand_length() - assumed.hand_length()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn keyframes_of_the_assumed_hand_teach_nothing() {
+        let assumed = HandGeometry::from_hand_length(0.17, Handedness::Left).unwrap();
+        let mut keyframes = keyframes_of(&assumed, &assumed, 6);
+        let camera = Camera::vga();
+        let markers = MarkerModel::on_joints();
+        let problem = ProportionsProblem {
+            base: &assumed,
+            markers: &markers,
+            camera: &camera,
+            fit: &FitConfig::default(),
+            prior_sigma: 0.1,
+            free: &[true; NUM_PROPORTIONS],
+            max_iterations: 10,
+        };
+        let mut theta = [0.0; NUM_PROPORTIONS];
+        fit_proportions(&mut Fitter::default(), &problem, &mut keyframes, &mut theta);
+        // Only the fit's weak stabilisers, which exact shapes do not quite
+        // satisfy, may move it, and by well under 1 %.
+        assert!(theta.iter().all(|t| t.abs() < 0.01), "{theta:?}");
+    }
+
+    #[test]
+    fn factors_that_are_not_free_keep_their_value() {
+        let assumed = HandGeometry::from_hand_length(0.185, Handedness::Right).unwrap();
+        let truth = assumed.with_proportions(&[1.06; NUM_PROPORTIONS]);
+        let mut keyframes = keyframes_of(&truth, &assumed, 8);
+        let camera = Camera::vga();
+        let markers = MarkerModel::on_joints();
+        let mut free = [true; NUM_PROPORTIONS];
+        free[4] = false;
+        free[10] = false;
+        let problem = ProportionsProblem {
+            base: &assumed,
+            markers: &markers,
+            camera: &camera,
+            fit: &FitConfig::default(),
+            prior_sigma: 0.1,
+            free: &free,
+            max_iterations: 10,
+        };
+        let mut theta = [0.0; NUM_PROPORTIONS];
+        theta[10] = 0.02;
+        let fit = fit_proportions(&mut Fitter::default(), &problem, &mut keyframes, &mut theta);
+        assert!(fit.steps > 0 && fit.cost_after < fit.cost_before, "{fit:?}");
+        assert_eq!((theta[4], theta[10]), (0.0, 0.02));
+    }
+}
