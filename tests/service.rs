@@ -1430,3 +1430,70 @@ fn crc32(bytes: &[u8]) -> u32 {
     }
     !crc
 }
+
+#[tokio::test]
+async fn a_session_learns_a_hand_given_by_length_and_shows_it_for_reuse() {
+    use glovetrack::core::synth::{self, SynthConfig};
+    let seq = synth::generate(&SynthConfig {
+        frames: 150,
+        seed: 71,
+        proportion_jitter: 0.06,
+        ..SynthConfig::default()
+    })
+    .unwrap();
+    let truth = seq.hand.geometry().unwrap();
+    let app = spawn_app().await;
+    let create = |hand: Value| {
+        let settings = json!({"camera": seq.camera, "hand": hand});
+        let request = app.http.post(app.url("/v1/sessions")).json(&settings);
+        async move {
+            let r = request.send().await.unwrap();
+            assert_eq!(r.status(), 201);
+            r.json::<Value>().await.unwrap()["id"]
+                .as_str()
+                .unwrap()
+                .to_string()
+        }
+    };
+    let id = create(json!({"hand_length": truth.hand_length()})).await;
+    assert_eq!(app.session(&id).await["hand"]["proportions"], "assumed");
+    for f in &seq.frames {
+        let mut body = serde_json::to_value(f).unwrap();
+        body.as_object_mut().unwrap().remove("truth");
+        assert_eq!(app.post_frame(&id, &body).await.status(), 200);
+    }
+    let hand = app.session(&id).await["hand"].clone();
+    assert_eq!(hand["proportions"], "learned");
+    assert!((hand["hand_length"].as_f64().unwrap() - truth.hand_length()).abs() < 1e-9);
+    let learned: Vec<[f64; 3]> = serde_json::from_value(hand["reference_joints"].clone()).unwrap();
+    let learned = glovetrack::core::HandGeometry::from_reference_joints(
+        &learned,
+        glovetrack::core::Handedness::Right,
+    )
+    .unwrap();
+    let assumed = glovetrack::core::HandGeometry::from_hand_length(
+        truth.hand_length(),
+        glovetrack::core::Handedness::Right,
+    )
+    .unwrap();
+    let worst = |h: &glovetrack::core::HandGeometry| {
+        h.bones
+            .iter()
+            .flatten()
+            .zip(truth.bones.iter().flatten())
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max)
+    };
+    assert!(
+        worst(&learned) < worst(&assumed),
+        "learned {} m, assumed {} m",
+        worst(&learned),
+        worst(&assumed)
+    );
+    // The learned hand, given back, is a measured one.
+    let again = create(json!({"reference_joints": hand["reference_joints"]})).await;
+    let view = app.session(&again).await["hand"].clone();
+    assert_eq!(view["proportions"], "measured");
+    assert_eq!(view["reference_joints"].as_array().unwrap().len(), 21);
+    app.shutdown().await;
+}

@@ -260,6 +260,11 @@ impl Session {
         lock(&self.tracker).frames()
     }
 
+    /// The hand as the tracker models it now (its proportions may be learned).
+    pub fn hand(&self) -> glovetrack_core::HandGeometry {
+        lock(&self.tracker).hand().clone()
+    }
+
     pub fn last_descriptor(&self) -> Option<Descriptor> {
         lock(&self.progress).last_descriptor.clone()
     }

@@ -50,6 +50,9 @@ pub struct ProportionsFit {
     pub cost_after: f64,
     /// Accepted steps.
     pub steps: u32,
+    /// Marker RMS over all keyframes at the end, pixels: what the learned
+    /// proportions leave unexplained.
+    pub rms_px: f64,
 }
 
 /// Everything a proportions fit needs besides the keyframes.
@@ -129,10 +132,18 @@ pub fn fit_proportions(
             }
         }
     }
+    let (mut sum, mut count) = (0.0, 0);
+    for k in keyframes.iter() {
+        let (_, rms) = fitter.residuals_px(&frame_problem(problem, &hand, &k.targets), &k.pose);
+        let n = k.targets.count();
+        sum += rms * rms * n as f64;
+        count += n;
+    }
     ProportionsFit {
         cost_before,
         cost_after: cost,
         steps,
+        rms_px: (sum / count.max(1) as f64).sqrt(),
     }
 }
 

@@ -284,6 +284,18 @@ impl HandGeometry {
         }
     }
 
+    /// The 21 points of this hand held flat at the origin (hand frame):
+    /// reference joints that [`HandGeometry::from_reference_joints`] turns
+    /// back into this very hand.
+    pub fn flat_joints(&self) -> [[f64; 3]; NUM_JOINTS] {
+        let flat = crate::model::Pose::new(
+            Vector3::zeros(),
+            nalgebra::UnitQuaternion::identity(),
+            [0.0; NUM_ANGLES],
+        );
+        crate::model::forward_kinematics(self, &flat).map(|p| [p.x, p.y, p.z])
+    }
+
     /// Wrist to middle fingertip with the hand flat, metres.
     pub fn hand_length(&self) -> f64 {
         self.palm[Finger::Middle.index()].norm()
@@ -330,7 +342,10 @@ mod tests {
             );
             let pts = forward_kinematics(&hand, &pose).map(|p| [p.x, p.y, p.z]);
             let derived = HandGeometry::from_reference_joints(&pts, handedness).unwrap();
+            let again =
+                HandGeometry::from_reference_joints(&derived.flat_joints(), handedness).unwrap();
             for c in 0..5 {
+                assert_relative_eq!(again.palm[c], hand.palm[c], epsilon = 1e-9);
                 assert_relative_eq!(derived.palm[c], hand.palm[c], epsilon = 1e-9);
                 for k in 0..3 {
                     assert_relative_eq!(derived.bones[c][k], hand.bones[c][k], epsilon = 1e-9);

@@ -60,7 +60,7 @@ impl Tracker {
             || self.hand.proportions == Proportions::Measured
             || self.learning.done(config)
             || outcome.targets.count() < config.min_markers
-            || outcome.fit.rms_px > config.max_rms_px
+            || outcome.fit.rms_px > config.max_keyframe_rms_px
         {
             return;
         }
@@ -124,14 +124,16 @@ impl Tracker {
             max_iterations: config.max_iterations,
         };
         let mut theta = self.learning.theta.unwrap_or([0.0; NUM_PROPORTIONS]);
-        fit_proportions(
+        let fit = fit_proportions(
             &mut self.scratch.fitter,
             &problem,
             &mut self.learning.keyframes,
             &mut theta,
         );
-        self.learning.theta = Some(theta);
-        self.hand = base.with_proportions(&theta.map(f64::exp));
+        if fit.rms_px <= config.max_rms_px {
+            self.learning.theta = Some(theta);
+            self.hand = base.with_proportions(&theta.map(f64::exp));
+        }
         self.learning.fitted_at = self.learning.keyframes.len();
     }
 }

@@ -5,7 +5,8 @@ use axum::extract::ws::rejection::WebSocketUpgradeRejection;
 use axum::extract::{Path, Query, State, WebSocketUpgrade};
 use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{IntoResponse, Response};
-use glovetrack_core::Descriptor;
+use glovetrack_core::model::Proportions;
+use glovetrack_core::{Descriptor, HandGeometry};
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
@@ -37,6 +38,32 @@ pub struct SessionView {
     pub streams: usize,
     #[schema(value_type = Option<DescriptorDoc>)]
     pub last_descriptor: Option<Descriptor>,
+    pub hand: HandView,
+}
+
+/// The hand as the session's tracker models it now. A hand given by length
+/// alone has its proportions learned from well-fitted frames; pass
+/// `reference_joints` as a new session's `hand` to start from them.
+#[derive(Serialize, ToSchema)]
+pub struct HandView {
+    /// `assumed` (the default hand at the given length), `measured` (from
+    /// reference joints or dimensions) or `learned` (from tracked frames).
+    #[schema(value_type = String, example = "learned")]
+    pub proportions: Proportions,
+    /// Wrist to middle fingertip, metres.
+    pub hand_length: f64,
+    /// The 21 points of the hand held flat, metres (hand frame).
+    pub reference_joints: Vec<[f64; 3]>,
+}
+
+impl HandView {
+    fn of(hand: &HandGeometry) -> HandView {
+        HandView {
+            proportions: hand.proportions,
+            hand_length: hand.hand_length(),
+            reference_joints: hand.flat_joints().to_vec(),
+        }
+    }
 }
 
 /// Create a tracking session for one camera and hand.
@@ -90,6 +117,7 @@ pub async fn get_session(
         queued: s.queued(),
         streams: s.streams(),
         last_descriptor: s.last_descriptor(),
+        hand: HandView::of(&s.hand()),
     }))
 }
 
