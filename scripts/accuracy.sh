@@ -3,7 +3,8 @@
 # issue: another person's proportions (reference joints), VGA and 720p
 # cameras, right and left hands, occlusion; 2 px noise with spurious
 # candidates and fast motion; a hand known only by its length. Each case is
-# scored causally (as sessions and `track` run) and smoothed (`track --smooth`).
+# scored causally (`track --causal`, as live sessions run), as `track` runs
+# by default (depth steadied over the recording) and with `track --smooth`.
 # Usage: scripts/accuracy.sh [SEED...]   (default seeds 901-904; tune on others)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -30,6 +31,7 @@ json.dump(seq, open(sys.argv[2], "w"))
 PY
 done
 for case in exact-right-vga exact-left-hd720 noisy-fast noisy-fast-left-hd720 occluded-noisy-fast length-only; do
+  echo "$case, causal: $($G eval --causal "$dir/$case"-[0-9]*.json | tail -n 1)"
   echo "$case: $($G eval "$dir/$case"-[0-9]*.json | tail -n 1)"
   echo "$case, smoothed: $($G eval --smooth "$dir/$case"-[0-9]*.json | tail -n 1)"
 done

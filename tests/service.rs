@@ -1042,7 +1042,7 @@ async fn a_job_a_stream_the_command_line_and_direct_tracking_give_identical_join
     let sequence = json!({"camera": Camera::vga(), "frames": frames});
     let r = app
         .http
-        .post(app.url("/v1/sequences"))
+        .post(app.url("/v1/sequences?causal=true"))
         .json(&sequence)
         .send()
         .await
@@ -1101,7 +1101,7 @@ async fn a_job_a_stream_the_command_line_and_direct_tracking_give_identical_join
     let path = dir.path().join("sequence.json");
     std::fs::write(&path, sequence.to_string()).unwrap();
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_glovetrack"))
-        .arg("track")
+        .args(["track", "--causal"])
         .arg(&path)
         .output()
         .unwrap();
@@ -1174,7 +1174,7 @@ async fn job_descriptors(app: &TestApp, sequence: &str, query: &str) -> Vec<Valu
 }
 
 #[tokio::test]
-async fn a_smoothed_job_gives_the_joints_of_track_smooth() {
+async fn each_job_mode_gives_the_joints_of_the_same_track_mode() {
     let app = spawn_app().await;
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("noisy.json");
@@ -1195,37 +1195,57 @@ async fn a_smoothed_job_gives_the_joints_of_track_smooth() {
         "synth", "--frames", "40", "--noise", "2", "--seed", "5", "-o", p,
     ]);
     let sequence = std::fs::read_to_string(&path).unwrap();
-    let smoothed = job_descriptors(&app, &sequence, "?smooth=true").await;
-    let causal = job_descriptors(&app, &sequence, "").await;
-    let from_cli: Vec<Value> = String::from_utf8(run(&["track", "--smooth", p]))
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
-    assert_eq!((smoothed.len(), causal.len(), from_cli.len()), (40, 40, 40));
-    for (i, (job, cli)) in smoothed.iter().zip(&from_cli).enumerate() {
-        assert_eq!(job["frame"], i);
-        assert_eq!(job["joints"], cli["joints"], "frame {i}");
+    let mut joints_by_mode = Vec::new();
+    for (query, flag) in [
+        ("?smooth=true", "--smooth"),
+        ("", ""),
+        ("?causal=true", "--causal"),
+    ] {
+        let from_job = job_descriptors(&app, &sequence, query).await;
+        let args: Vec<&str> = ["track", flag, p]
+            .into_iter()
+            .filter(|a| !a.is_empty())
+            .collect();
+        let from_cli: Vec<Value> = String::from_utf8(run(&args))
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        assert_eq!((from_job.len(), from_cli.len()), (40, 40), "{query}");
+        for (i, (job, cli)) in from_job.iter().zip(&from_cli).enumerate() {
+            assert_eq!(job["frame"], i);
+            assert_eq!(job["joints"], cli["joints"], "{query}: frame {i}");
+        }
+        joints_by_mode.push(
+            from_job
+                .iter()
+                .map(|d| d["joints"].clone())
+                .collect::<Vec<_>>(),
+        );
     }
-    assert!(
-        smoothed
-            .iter()
-            .zip(&causal)
-            .any(|(s, c)| s["joints"] != c["joints"]),
-        "smoothing changed nothing"
-    );
-    assert_problem(
-        app.http
-            .post(app.url("/v1/sequences?smooth=maybe"))
-            .header("content-type", "application/json")
-            .body(sequence)
-            .send()
-            .await
-            .unwrap(),
-        400,
-        "smooth",
-    )
-    .await;
+    for (a, b) in [(0, 1), (1, 2), (0, 2)] {
+        assert_ne!(
+            joints_by_mode[a], joints_by_mode[b],
+            "modes {a} and {b} agree"
+        );
+    }
+    for (query, detail) in [
+        ("?smooth=maybe", "smooth"),
+        ("?causal=true&smooth=true", "exclude each other"),
+    ] {
+        assert_problem(
+            app.http
+                .post(app.url(&format!("/v1/sequences{query}")))
+                .header("content-type", "application/json")
+                .body(sequence.clone())
+                .send()
+                .await
+                .unwrap(),
+            400,
+            detail,
+        )
+        .await;
+    }
     app.shutdown().await;
 }
 

@@ -24,8 +24,11 @@ pub struct EvalArgs {
     #[arg(long)]
     pub json: bool,
     /// Track forward and backward and combine the passes (as `track --smooth`).
-    #[arg(long, conflicts_with = "descriptors")]
+    #[arg(long, conflicts_with_all = ["descriptors", "causal"])]
     pub smooth: bool,
+    /// Track causally, as a live session (as `track --causal`).
+    #[arg(long, conflicts_with = "descriptors")]
+    pub causal: bool,
 }
 
 pub fn run(args: EvalArgs) -> Result<(), CliError> {
@@ -42,7 +45,13 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
             Some(d) => read_descriptors(d)?,
             None => {
                 let frames = crate::io::frame_sources(&seq, path)?;
-                super::track::track_all(&seq, &frames, hand, config.clone(), args.smooth)?
+                super::track::track_all(
+                    &seq,
+                    &frames,
+                    hand,
+                    config.clone(),
+                    super::track::smoothing(args.causal, args.smooth),
+                )?
             }
         };
         if descriptors.len() != seq.frames.len() {

@@ -3,7 +3,7 @@
 use std::io::{BufWriter, IsTerminal, Write};
 use std::path::PathBuf;
 
-use glovetrack_core::track::track_smoothed;
+use glovetrack_core::track::{Smoothing, track_recording};
 use glovetrack_core::{Descriptor, HandGeometry, Sequence, TrackerConfig};
 
 use crate::io::FrameSources;
@@ -18,10 +18,30 @@ pub struct TrackArgs {
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Track forward and backward in time and combine the passes: more
-    /// accurate for recorded sequences, at twice the CPU; output starts
-    /// once every frame is read.
-    #[arg(long)]
+    /// accurate for recorded sequences, at twice the CPU.
+    #[arg(long, conflicts_with = "causal")]
     pub smooth: bool,
+    /// Track each frame from the frames before it only, as a live session
+    /// does, and print each descriptor as soon as it is fitted. By default
+    /// the hand's depth is then steadied over the whole recording, so
+    /// output starts once every frame is tracked.
+    #[arg(long)]
+    pub causal: bool,
+}
+
+impl TrackArgs {
+    pub fn smoothing(&self) -> Smoothing {
+        smoothing(self.causal, self.smooth)
+    }
+}
+
+/// The smoothing the `--causal` and `--smooth` flags ask for.
+pub fn smoothing(causal: bool, smooth: bool) -> Smoothing {
+    match (causal, smooth) {
+        (true, _) => Smoothing::Causal,
+        (false, true) => Smoothing::Passes,
+        (false, false) => Smoothing::Depth,
+    }
 }
 
 pub fn run(args: TrackArgs) -> Result<(), CliError> {
@@ -34,8 +54,8 @@ pub fn run(args: TrackArgs) -> Result<(), CliError> {
         out.write_all(b"\n")?;
         Ok(())
     };
-    if args.smooth {
-        for descriptor in track_all(&seq, &frames, hand, config, true)? {
+    if args.smoothing() != Smoothing::Causal {
+        for descriptor in track_all(&seq, &frames, hand, config, args.smoothing())? {
             write(&mut out, &descriptor)?;
         }
         out.flush()?;
@@ -58,13 +78,13 @@ pub fn run(args: TrackArgs) -> Result<(), CliError> {
     Ok(())
 }
 
-/// Tracks every frame of a sequence in memory, causally or smoothed.
+/// Tracks every frame of a sequence in memory.
 pub fn track_all(
     seq: &Sequence,
     frames: &FrameSources,
     hand: HandGeometry,
     config: TrackerConfig,
-    smooth: bool,
+    smoothing: Smoothing,
 ) -> Result<Vec<Descriptor>, CliError> {
     let observed = seq
         .frames
@@ -72,9 +92,6 @@ pub fn track_all(
         .enumerate()
         .map(|(i, frame)| Ok((frame.t, frames.observations(i, frame)?)))
         .collect::<Result<Vec<_>, CliError>>()?;
-    let mut tracker = frames.tracker(seq, hand, config);
-    if smooth {
-        return Ok(track_smoothed(&tracker, &observed));
-    }
-    Ok(observed.iter().map(|(t, o)| tracker.track(*t, o)).collect())
+    let tracker = frames.tracker(seq, hand, config);
+    Ok(track_recording(&tracker, &observed, smoothing))
 }

@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
-use glovetrack_core::track::{PassFrame, combine_passes, reversed_time};
+use glovetrack_core::track::{PassFrame, Smoothing, combine_passes, reversed_time, smooth_depth};
 use glovetrack_core::{Descriptor, Observation, Tracker};
 use serde::Serialize;
 use utoipa::ToSchema;
@@ -51,8 +51,8 @@ pub struct JobInput {
     /// A tracker set up for the sequence: camera, hand, glove.
     pub tracker: Tracker,
     pub frames: Vec<(f64, Vec<Observation>)>,
-    /// Track forward and backward and combine the passes (offline smoothing).
-    pub smooth: bool,
+    /// How much of the recording each frame draws on.
+    pub smoothing: Smoothing,
 }
 
 /// One uploaded sequence being fitted.
@@ -141,6 +141,9 @@ struct Run {
     next: usize,
     /// When smoothed, the passes so far; `None` for a causal job.
     passes: Option<Passes>,
+    /// The descriptors held back to have their depth steadied; `None` when
+    /// each is written as it is fitted.
+    held: Option<Vec<Descriptor>>,
 }
 
 struct Passes {
@@ -161,7 +164,14 @@ impl Run {
         self.next += 1;
         let Some(passes) = &mut self.passes else {
             let (t, observations) = &self.frames[k];
-            return fit_frame(&mut self.tracker, *t, observations, FrameSource::Job).map(Some);
+            let d = fit_frame(&mut self.tracker, *t, observations, FrameSource::Job)?;
+            return Ok(match &mut self.held {
+                Some(held) => {
+                    held.push(d);
+                    None
+                }
+                None => Some(d),
+            });
         };
         if k == n {
             // The backward pass starts with no motion known, and with what the
@@ -189,13 +199,19 @@ impl Run {
         Ok(None)
     }
 
-    /// The smoothed descriptors, once both passes are done.
+    /// The descriptors held back, smoothed, once every fit is done (as
+    /// `track_recording`).
     fn combined(&mut self) -> Vec<Descriptor> {
-        let Some(Passes { ahead, mut behind }) = self.passes.take() else {
-            return Vec::new();
+        let mut descriptors = match (self.passes.take(), self.held.take()) {
+            (Some(Passes { ahead, mut behind }), _) => {
+                behind.reverse();
+                combine_passes(&self.tracker, ahead, behind, &self.frames)
+            }
+            (None, Some(held)) => held,
+            (None, None) => return Vec::new(),
         };
-        behind.reverse();
-        combine_passes(&self.tracker, ahead, behind, &self.frames)
+        smooth_depth(&self.tracker, &mut descriptors, &self.frames);
+        descriptors
     }
 }
 
@@ -281,10 +297,12 @@ impl JobRegistry {
         let id = uuid::Uuid::new_v4().simple().to_string();
         let run = Run {
             tracker: input.tracker,
-            passes: input.smooth.then(|| Passes {
+            passes: (input.smoothing == Smoothing::Passes).then(|| Passes {
                 ahead: Vec::with_capacity(input.frames.len()),
                 behind: Vec::with_capacity(input.frames.len()),
             }),
+            held: (input.smoothing == Smoothing::Depth)
+                .then(|| Vec::with_capacity(input.frames.len())),
             frames: input.frames,
             next: 0,
         };

@@ -13,6 +13,37 @@ pub struct TrackerConfig {
     pub correspondence: CorrespondenceConfig,
     pub status: StatusConfig,
     pub proportions: ProportionsConfig,
+    pub depth: DepthSmoothingConfig,
+}
+
+/// Zero-lag smoothing of the hand's depth over a recording
+/// ([`crate::track::smooth_depth`]). Depth is the worst-measured direction:
+/// on noisy markers it wanders by centimetres from frame to frame while the
+/// image position holds, and a recording has the frames after each one to
+/// steady it. A constant-velocity Kalman filter with a Rauch–Tung–Striebel
+/// pass runs over the hand's centroid depth, each frame measured as well as
+/// its own fit says, and each hand moves along its centroid's view ray.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct DepthSmoothingConfig {
+    /// A frame's depth is taken as uncertain by this × depth × RMS ÷ (image
+    /// spread × √markers): the scale error of its fit, inflated for what
+    /// the per-frame fit and its motion term already did with the noise.
+    pub noise_scale: f64,
+    /// Spectral density of the depth's acceleration, m²/s³.
+    pub acceleration: f64,
+    /// A frame moves at most this many of its own standard deviations.
+    pub max_shift_sigmas: f64,
+}
+
+impl Default for DepthSmoothingConfig {
+    fn default() -> Self {
+        DepthSmoothingConfig {
+            noise_scale: 10.0,
+            acceleration: 0.5,
+            max_shift_sigmas: 3.0,
+        }
+    }
 }
 
 /// Learning the hand's proportions while tracking, when they were only

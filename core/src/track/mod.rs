@@ -9,11 +9,14 @@ mod smooth;
 mod start;
 
 pub use config::{
-    CorrespondenceConfig, PredictionConfig, PredictionModel, ProportionsConfig, StatusConfig,
-    TrackerConfig,
+    CorrespondenceConfig, DepthSmoothingConfig, PredictionConfig, PredictionModel,
+    ProportionsConfig, StatusConfig, TrackerConfig,
 };
 pub use predict::Motion;
-pub use smooth::{PassFrame, combine_passes, reversed_time, track_smoothed};
+pub use smooth::{
+    PassFrame, Smoothing, combine_passes, reversed_time, smooth_depth, track_recording,
+    track_smoothed,
+};
 pub use start::START_SHAPES;
 
 use nalgebra::{UnitQuaternion, Vector2, Vector3};

@@ -21,6 +21,41 @@ const MAX_DISAGREEMENT: f64 = 0.05;
 /// Frames after which a pass counts half as much as a long-settled one.
 const SETTLING_FRAMES: f64 = 10.0;
 
+/// How much of a recording each frame's estimate draws on.
+#[derive(Copy, Clone, Debug, Default, PartialEq, Eq)]
+pub enum Smoothing {
+    /// Only the frames up to it, as a live session sees them.
+    Causal,
+    /// Tracked causally, then the depth steadied over the whole recording
+    /// ([`smooth_depth`]): next to no extra cost.
+    #[default]
+    Depth,
+    /// Tracked forward and backward, the passes combined, then the depth
+    /// steadied: twice the cost.
+    Passes,
+}
+
+/// Tracks a recording (each frame's timestamp and candidates) with a fresh
+/// copy of `setup`.
+pub fn track_recording(
+    setup: &Tracker,
+    frames: &[(f64, Vec<Observation>)],
+    smoothing: Smoothing,
+) -> Vec<Descriptor> {
+    let (mut descriptors, tracker) = match smoothing {
+        Smoothing::Passes => track_passes(setup, frames),
+        Smoothing::Causal | Smoothing::Depth => {
+            let mut tracker = setup.fresh();
+            let d = frames.iter().map(|(t, o)| tracker.track(*t, o)).collect();
+            (d, tracker)
+        }
+    };
+    if smoothing != Smoothing::Causal {
+        smooth_depth(&tracker, &mut descriptors, frames);
+    }
+    descriptors
+}
+
 /// Tracks a whole sequence forward and backward and combines the passes.
 /// `setup` is a tracker set up for the recording (camera, hand, glove,
 /// tuning); the forward pass starts from a fresh copy of it, the backward
@@ -29,8 +64,13 @@ const SETTLING_FRAMES: f64 = 10.0;
 /// backward pass ends. `frames` holds each
 /// frame's timestamp (increasing) and candidates.
 pub fn track_smoothed(setup: &Tracker, frames: &[(f64, Vec<Observation>)]) -> Vec<Descriptor> {
+    track_passes(setup, frames).0
+}
+
+/// [`track_smoothed`], and the tracker as the backward pass ended.
+fn track_passes(setup: &Tracker, frames: &[(f64, Vec<Observation>)]) -> (Vec<Descriptor>, Tracker) {
     let Some(last_t) = frames.last().map(|f| f.0) else {
-        return Vec::new();
+        return (Vec::new(), setup.fresh());
     };
     let pass = |tracker: &mut Tracker,
                 times: &mut dyn Iterator<Item = (f64, &Vec<Observation>)>| {
@@ -53,7 +93,7 @@ pub fn track_smoothed(setup: &Tracker, frames: &[(f64, Vec<Observation>)]) -> Ve
             .map(|(t, o)| (reversed_time(last_t, *t), o)),
     );
     behind.reverse();
-    combine_passes(&tracker, ahead, behind, frames)
+    (combine_passes(&tracker, ahead, behind, frames), tracker)
 }
 
 /// The time a backward pass gives a frame at `t` of a sequence ending at
@@ -212,4 +252,149 @@ fn rms_to_nearest(
         }
     }
     if n == 0 { 0.0 } else { (sum / n as f64).sqrt() }
+}
+
+/// Steadies the hand's depth over a recording's descriptors, in place
+/// (see [`crate::track::DepthSmoothingConfig`]): each hand moves along its
+/// centroid's view ray to the smoothed depth, as a whole, so its shape and
+/// its image position stay. `tracker` is the one that tracked the frames
+/// (for the marker model the RMS is measured against); `frames` are the
+/// frames' timestamps and candidates.
+pub fn smooth_depth(
+    tracker: &Tracker,
+    descriptors: &mut [Descriptor],
+    frames: &[(f64, Vec<Observation>)],
+) {
+    let config = &tracker.config().depth;
+    let measured: Vec<Option<(f64, f64)>> = descriptors
+        .iter()
+        .map(|d| depth_measurement(d, config.noise_scale))
+        .collect();
+    let times: Vec<f64> = descriptors.iter().map(|d| d.t).collect();
+    let smoothed = rts_depth(&times, &measured, config.acceleration);
+    for ((d, m), z) in descriptors.iter_mut().zip(&measured).zip(smoothed) {
+        let (Some((depth, variance)), Some(z)) = (m, z) else {
+            continue;
+        };
+        let limit = config.max_shift_sigmas * variance.sqrt();
+        let shift = centroid(d) * ((z - depth).clamp(-limit, limit) / depth);
+        let mut pose = d.params.to_pose();
+        pose.position += shift;
+        d.params = Params::from_pose(&pose);
+        for p in d.joints.iter_mut() {
+            *p = (Vector3::from(*p) + shift).into();
+        }
+        d.projected = d.joints.map(|p| {
+            let uv = tracker.camera().project(&Vector3::from(p));
+            [uv.x, uv.y]
+        });
+        if let Some((_, observations)) = frames.get(d.frame as usize) {
+            d.quality.rms_px = rms_to_nearest(&d.used, &tracker.project_all(&pose), observations);
+        }
+    }
+}
+
+/// Mean of the 21 joints, camera frame.
+fn centroid(d: &Descriptor) -> Vector3<f64> {
+    d.joints
+        .iter()
+        .map(|p| Vector3::from(*p))
+        .sum::<Vector3<f64>>()
+        / NUM_JOINTS as f64
+}
+
+/// A frame's centroid depth and its variance (m²), or `None` for a lost frame.
+fn depth_measurement(d: &Descriptor, noise_scale: f64) -> Option<(f64, f64)> {
+    if d.status == Status::Lost {
+        return None;
+    }
+    let depth = centroid(d).z;
+    let n = NUM_JOINTS as f64;
+    let mean = d
+        .projected
+        .iter()
+        .fold([0.0, 0.0], |m, p| [m[0] + p[0] / n, m[1] + p[1] / n]);
+    let spread = (d
+        .projected
+        .iter()
+        .map(|p| (p[0] - mean[0]).powi(2) + (p[1] - mean[1]).powi(2))
+        .sum::<f64>()
+        / n)
+        .sqrt();
+    if depth <= 0.0 || spread < 1.0 {
+        return None;
+    }
+    // Below this the RMS says more about the model than about the markers.
+    const MIN_RMS_PX: f64 = 0.05;
+    let markers = (d.used.len().max(1) as f64).sqrt();
+    let sigma = noise_scale * depth * d.quality.rms_px.max(MIN_RMS_PX) / (spread * markers);
+    Some((depth, sigma * sigma))
+}
+
+/// Constant-velocity Kalman filter and Rauch–Tung–Striebel smoother over
+/// scalar measurements `(value, variance)` at `times`; `None` where there is
+/// none (those frames are predicted). Written out: a 2-state filter is a
+/// few lines, and the crates for it are general matrix filters.
+fn rts_depth(
+    times: &[f64],
+    measured: &[Option<(f64, f64)>],
+    acceleration: f64,
+) -> Vec<Option<f64>> {
+    use nalgebra::{Matrix2, Vector2};
+    /// Prior velocity spread at the first measurement, m/s.
+    const INITIAL_SPEED: f64 = 1.0;
+    let n = times.len();
+    let mut filtered: Vec<Option<(Vector2<f64>, Matrix2<f64>)>> = vec![None; n];
+    let mut predicted: Vec<Option<(Vector2<f64>, Matrix2<f64>)>> = vec![None; n];
+    let mut state: Option<(Vector2<f64>, Matrix2<f64>)> = None;
+    for i in 0..n {
+        if let (Some((x, p)), Some(&prev)) = (state, i.checked_sub(1).map(|k| &times[k])) {
+            let dt = times[i] - prev;
+            let f = Matrix2::new(1.0, dt, 0.0, 1.0);
+            let q = Matrix2::new(dt.powi(3) / 3.0, dt * dt / 2.0, dt * dt / 2.0, dt) * acceleration;
+            state = Some((f * x, f * p * f.transpose() + q));
+            predicted[i] = state;
+        }
+        if let Some((z, r)) = measured[i] {
+            state = Some(match state {
+                None => (
+                    Vector2::new(z, 0.0),
+                    Matrix2::new(r, 0.0, 0.0, INITIAL_SPEED.powi(2)),
+                ),
+                Some((x, p)) => {
+                    let s = p[(0, 0)] + r;
+                    let k = p.column(0) / s;
+                    let x = x + k * (z - x[0]);
+                    let p = p - k * p.row(0);
+                    (x, p)
+                }
+            });
+        }
+        filtered[i] = state;
+    }
+    let mut smoothed: Vec<Option<f64>> = vec![None; n];
+    let mut next: Option<(Vector2<f64>, Matrix2<f64>)> = None;
+    for i in (0..n).rev() {
+        let Some((x, p)) = filtered[i] else {
+            next = None;
+            continue;
+        };
+        let (x, p) = match (next, predicted.get(i + 1).copied().flatten()) {
+            (Some((xs, ps)), Some((xp, pp))) => {
+                let dt = times[i + 1] - times[i];
+                let f = Matrix2::new(1.0, dt, 0.0, 1.0);
+                match pp.try_inverse() {
+                    Some(inv) => {
+                        let c = p * f.transpose() * inv;
+                        (x + c * (xs - xp), p + c * (ps - pp) * c.transpose())
+                    }
+                    None => (x, p),
+                }
+            }
+            _ => (x, p),
+        };
+        smoothed[i] = Some(x[0]);
+        next = Some((x, p));
+    }
+    smoothed
 }

@@ -381,3 +381,47 @@ fn measured_hands_and_noisy_markers_leave_the_proportions_as_they_are() {
     let (tracker, _) = track_path(&truth, assumed.clone(), TrackerConfig::default(), 2.0, 120);
     assert_eq!(tracker.hand(), &assumed);
 }
+
+#[test]
+fn steadying_the_depth_helps_a_noisy_recording_and_leaves_an_exact_one_be() {
+    let hand = HandGeometry::from_hand_length(0.18, Handedness::Right).unwrap();
+    let camera = Camera::vga();
+    let truth: Vec<Pose> = (0..150).map(|i| path(i, 30.0)).collect();
+    let setup = Tracker::new(camera.clone(), hand.clone(), TrackerConfig::default());
+    for (noise, seed) in [(2.0, 41), (0.0, 42)] {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let frames: Vec<(f64, Vec<Observation>)> = truth
+            .iter()
+            .enumerate()
+            .map(|(i, p)| (i as f64 / 30.0, markers(&hand, &camera, p, noise, &mut rng)))
+            .collect();
+        let causal = track_recording(&setup, &frames, Smoothing::Causal);
+        let steadied = track_recording(&setup, &frames, Smoothing::Depth);
+        let (c, s) = (
+            mean_mpjpe(&causal, &hand, &truth),
+            mean_mpjpe(&steadied, &hand, &truth),
+        );
+        for (a, b) in causal.iter().zip(&steadied) {
+            // The hand moves along its view ray: its image barely changes.
+            let moved = a
+                .projected
+                .iter()
+                .zip(&b.projected)
+                .map(|(p, q)| (p[0] - q[0]).hypot(p[1] - q[1]));
+            assert!(moved.fold(0.0, f64::max) < 3.0, "frame {}", a.frame);
+            assert!(
+                b.quality.rms_px < a.quality.rms_px + 1.0,
+                "frame {}",
+                a.frame
+            );
+        }
+        if noise > 0.0 {
+            assert!(s < 0.9 * c, "steadied {s} m vs causal {c} m");
+        } else {
+            assert!(
+                (s - c).abs() < 2e-4,
+                "steadied {s} m vs causal {c} m on exact markers"
+            );
+        }
+    }
+}

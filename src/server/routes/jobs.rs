@@ -6,6 +6,7 @@ use axum::Json;
 use axum::extract::{FromRequest, Multipart, Path, Query, Request, State};
 use axum::http::{StatusCode, header};
 use axum::response::IntoResponse;
+use glovetrack_core::track::Smoothing;
 use glovetrack_core::{Sequence, Tracker, TrackerConfig};
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
@@ -41,6 +42,24 @@ pub struct SequenceOptions {
     /// accurate for recordings, at twice the fitting time. Default false.
     #[serde(default)]
     pub smooth: bool,
+    /// Track each frame from the frames before it only, as a live session
+    /// does. By default the hand's depth is steadied over the whole
+    /// recording once every frame is fitted. Default false.
+    #[serde(default)]
+    pub causal: bool,
+}
+
+impl SequenceOptions {
+    fn smoothing(&self) -> Result<Smoothing, ApiError> {
+        match (self.causal, self.smooth) {
+            (true, true) => Err(ApiError::Malformed(
+                "causal and smooth exclude each other".into(),
+            )),
+            (true, false) => Ok(Smoothing::Causal),
+            (false, true) => Ok(Smoothing::Passes),
+            (false, false) => Ok(Smoothing::Depth),
+        }
+    }
 }
 
 /// Upload a sequence (JSON, or multipart with a `sequence` part and image parts) to be fitted as a job.
@@ -76,7 +95,7 @@ pub async fn create_sequence_job(
             "a sequence is application/json or multipart/form-data, not {media:?}"
         )));
     };
-    let input = job_input(sequence, &parts, &app, options.smooth)?;
+    let input = job_input(sequence, &parts, &app, options.smoothing()?)?;
     let job = app.jobs.start(input, &app.pool)?;
     let location = format!("/v1/jobs/{}", job.id);
     Ok((
@@ -131,7 +150,7 @@ fn job_input(
     sequence: Sequence,
     parts: &HashMap<String, Vec<u8>>,
     app: &AppState,
-    smooth: bool,
+    smoothing: Smoothing,
 ) -> Result<JobInput, ApiError> {
     use base64::Engine;
     let hand = sequence.validate()?;
@@ -179,7 +198,7 @@ fn job_input(
     Ok(JobInput {
         tracker,
         frames,
-        smooth,
+        smoothing,
     })
 }
 
