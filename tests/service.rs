@@ -451,6 +451,17 @@ async fn bad_session_settings_get_problem_documents() {
         "hand_length",
     )
     .await;
+    // Reference joints in millimetres where metres are meant.
+    let millimetres = glovetrack::core::HandGeometry::default()
+        .flat_joints()
+        .map(|p| p.map(|c| c * 1e3));
+    let hand = json!({"camera": Camera::vga(), "hand": {"reference_joints": millimetres}});
+    assert_problem(
+        post(hand.to_string(), "application/json").await.unwrap(),
+        422,
+        "longer than 20 cm",
+    )
+    .await;
     let glove = json!({"camera": Camera::vga(), "glove": 7});
     assert_problem(
         post(glove.to_string(), "application/json").await.unwrap(),

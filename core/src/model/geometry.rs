@@ -200,9 +200,23 @@ impl HandGeometry {
         if bones.iter().flatten().any(|&b| b < 0.002) {
             return Err(GeometryError::Degenerate("a bone is shorter than 2 mm"));
         }
+        if bones.iter().flatten().any(|&b| b > 0.2) {
+            return Err(GeometryError::Degenerate("a bone is longer than 20 cm"));
+        }
+        if palm.iter().any(|p| p.norm() > 0.3) {
+            return Err(GeometryError::Degenerate(
+                "a knuckle is more than 30 cm from the wrist",
+            ));
+        }
+        let hand = HandGeometry::assemble(handedness, palm, bones);
+        if hand.chain_frames.iter().flatten().any(|c| !c.is_finite()) {
+            return Err(GeometryError::Degenerate(
+                "a knuckle lies behind the wrist, along the palm",
+            ));
+        }
         Ok(HandGeometry {
             proportions: Proportions::Measured,
-            ..HandGeometry::assemble(handedness, palm, bones)
+            ..hand
         })
     }
 
@@ -368,6 +382,14 @@ mod tests {
         );
         assert!(matches!(
             HandGeometry::from_reference_joints(&[[0.0; 3]; 21], Handedness::Right),
+            Err(GeometryError::Degenerate(_))
+        ));
+        // A hand metres across is a unit mistake, not a hand.
+        let huge = HandGeometry::default()
+            .flat_joints()
+            .map(|p| p.map(|c| c * 1e3));
+        assert!(matches!(
+            HandGeometry::from_reference_joints(&huge, Handedness::Right),
             Err(GeometryError::Degenerate(_))
         ));
     }
