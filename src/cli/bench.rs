@@ -10,7 +10,7 @@ use glovetrack_core::detect::Glove;
 use glovetrack_core::fit::{ALL_ACTIVE, FitConfig, Fitter, Problem, Targets};
 use glovetrack_core::model::MarkerModel;
 use glovetrack_core::synth::{self, SynthConfig};
-use glovetrack_core::track::Motion;
+use glovetrack_core::track::{Motion, Smoothing, track_recording};
 use glovetrack_core::{Descriptor, Sequence, Tracker, TrackerConfig};
 use nalgebra::Vector2;
 
@@ -195,14 +195,19 @@ fn measure(name: &'static str, seq: &Sequence, repeat: usize) -> Result<Case, Cl
             .sum::<f64>()
             / frames as f64;
 
-        // End to end as `glovetrack track` does it: parse, track, write.
+        // End to end as `glovetrack track` does it by default: parse, track,
+        // steady the depth, write.
         let start = Instant::now();
         let (parsed, hand2) =
             Sequence::from_json(&text).map_err(|e| CliError::Input(e.to_string()))?;
-        let mut tracker = tracker_for(&parsed.camera, hand2);
+        let tracker = tracker_for(&parsed.camera, hand2);
+        let observed: Vec<_> = parsed
+            .frames
+            .iter()
+            .map(|f| (f.t, f.observations()))
+            .collect();
         let mut out = Vec::with_capacity(text.len());
-        for f in &parsed.frames {
-            let d = tracker.track_frame(f);
+        for d in track_recording(&tracker, &observed, Smoothing::Depth) {
             serde_json::to_writer(&mut out, &d).map_err(|e| CliError::Other(e.to_string()))?;
             out.write_all(b"\n")?;
         }
