@@ -40,7 +40,7 @@ pub struct SynthArgs {
     /// hand); the sequence then carries it as `reference_joints`.
     #[arg(long)]
     pub proportion_jitter: Option<f64>,
-    /// Camera preset: `vga` (640×480) or `hd720` (1280×720).
+    /// Camera preset: `vga` (640×480), `hd720` (1280×720) or `hd1080` (1920×1080).
     #[arg(long)]
     pub camera: Option<String>,
     /// `still`, `slow`, `normal` or `fast`.

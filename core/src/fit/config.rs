@@ -37,8 +37,9 @@ impl RobustLoss {
     }
 }
 
-/// Weak priors between angles (SPEC §5.1 item 4). They worsen exact input a
-/// little and steady noisy input a lot, so each has its own weight (per radian).
+/// Weak priors between angles (SPEC §5.1 item 4). They worsen fully seen
+/// exact input a little and steady noisy or half-hidden input, so each has
+/// its own weight (per radian).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct Stabilisers {
@@ -52,16 +53,21 @@ pub struct Stabilisers {
     pub pip_alike: f64,
     /// DIP flexion close to ⅔ of PIP flexion (the common anatomical coupling).
     pub dip_two_thirds_pip: f64,
+    /// Added to `mcp_alike` and `pip_alike` for a pair of neighbouring
+    /// fingers one of which has no marker beyond its MCP: a hidden finger
+    /// follows its neighbours rather than only its own past.
+    pub hidden_alike: f64,
 }
 
 impl Default for Stabilisers {
     fn default() -> Self {
         Stabilisers {
-            mcp_alike: 0.0,
+            mcp_alike: 0.25,
             no_crossing: 2.0,
             mcp_pip: 0.0,
-            pip_alike: 0.0,
+            pip_alike: 0.25,
             dip_two_thirds_pip: 0.5,
+            hidden_alike: 0.5,
         }
     }
 }

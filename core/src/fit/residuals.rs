@@ -76,7 +76,7 @@ pub(super) fn evaluate(
     };
     add_limits(config, problem, pose, &mut acc);
     add_coupling(config, pose, &mut acc);
-    add_stabilisers(config, pose, &mut acc);
+    add_stabilisers(config, problem, pose, &mut acc);
     let strain = acc.strain;
     acc.strain = 0.0;
     if let Some(prior) = problem.prior {
@@ -187,12 +187,20 @@ fn add_coupling(config: &FitConfig, pose: &Pose, acc: &mut Accumulator) {
     }
 }
 
-fn add_stabilisers(config: &FitConfig, pose: &Pose, acc: &mut Accumulator) {
+fn add_stabilisers(config: &FitConfig, problem: &Problem, pose: &Pose, acc: &mut Accumulator) {
     let s = &config.stabilisers;
     let a = |f: usize, k: usize| pose.angles[4 * f + k];
+    // A finger none of whose points beyond the MCP has a marker.
+    let hidden = |f: usize| (2..5).all(|k| !problem.targets.has(4 * f + k));
     for f in 1..4 {
-        if s.mcp_alike > 0.0 {
-            let w = s.mcp_alike;
+        let follow = if hidden(f) || hidden(f + 1) {
+            s.hidden_alike
+        } else {
+            0.0
+        };
+        let mcp_alike = s.mcp_alike + follow;
+        if mcp_alike > 0.0 {
+            let w = mcp_alike;
             acc.row2(
                 angle(f, MCP),
                 w,
@@ -201,8 +209,9 @@ fn add_stabilisers(config: &FitConfig, pose: &Pose, acc: &mut Accumulator) {
                 w * (a(f, MCP) - a(f + 1, MCP)),
             );
         }
-        if s.pip_alike > 0.0 {
-            let w = s.pip_alike;
+        let pip_alike = s.pip_alike + follow;
+        if pip_alike > 0.0 {
+            let w = pip_alike;
             acc.row2(
                 angle(f, PIP),
                 w,

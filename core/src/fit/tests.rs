@@ -4,7 +4,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::*;
-use crate::model::{Handedness, NUM_ANGLES, forward_kinematics};
+use crate::model::{ANGLES, Handedness, NUM_ANGLES, forward_kinematics};
 
 fn random_pose(rng: &mut impl Rng, hand: &HandGeometry) -> Pose {
     let mut angles = [0.0; NUM_ANGLES];
@@ -57,6 +57,7 @@ fn gradient_of_every_residual_block_matches_central_differences() {
             mcp_pip: 0.4,
             pip_alike: 0.6,
             dip_two_thirds_pip: 0.5,
+            hidden_alike: 0.8,
         },
         ..FitConfig::default()
     };
@@ -76,6 +77,10 @@ fn gradient_of_every_residual_block_matches_central_differences() {
         // A far-off marker puts the robust loss in its tail.
         targets.uv[8].x += 60.0;
         targets.clear(15);
+        // The little finger shows nothing beyond its MCP: `hidden_alike` is live.
+        for j in 18..21 {
+            targets.clear(j);
+        }
         let mut pose = perturb(&mut rng, &truth, 1.0);
         // Push some angles outside their limits so the limit block is live.
         pose.angles[2] = hand.limits[2][1] + 0.2;
@@ -126,8 +131,11 @@ fn exact_markers_are_fitted_back_to_the_true_joints() {
         robust_loss: RobustLoss::Squared,
         coupling_weight: 0.0,
         stabilisers: Stabilisers {
+            mcp_alike: 0.0,
             no_crossing: 0.0,
+            pip_alike: 0.0,
             dip_two_thirds_pip: 0.0,
+            hidden_alike: 0.0,
             ..Stabilisers::default()
         },
         ..FitConfig::default()
@@ -228,6 +236,55 @@ fn hidden_joints_follow_the_prior() {
             "little angle {k}"
         );
     }
+}
+
+#[test]
+fn a_hidden_finger_follows_its_neighbours_when_asked() {
+    let camera = Camera::vga();
+    let hand = HandGeometry::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(10);
+    let mut truth = random_pose(&mut rng, &hand);
+    for f in 1..5 {
+        truth.angles[4 * f + 1] = 0.9;
+        truth.angles[4 * f + 2] = 1.0;
+        truth.angles[4 * f + 3] = 0.6;
+    }
+    let mut targets = exact_targets(&hand, &camera, &truth);
+    for j in 18..21 {
+        targets.clear(j);
+    }
+    // The motion term remembers the little finger open, and holds it loosely.
+    let mut prior = Prior {
+        pose: truth,
+        sigma: [0.05; NUM_PARAMS],
+    };
+    for k in 1..4 {
+        prior.pose.angles[16 + k] = 0.0;
+        prior.sigma[ANGLES + 16 + k] = 0.5;
+    }
+    let problem = Problem {
+        hand: &hand,
+        markers: &MarkerModel::on_joints(),
+        camera: &camera,
+        targets: &targets,
+        prior: Some(&prior),
+        active: &ALL_ACTIVE,
+    };
+    let little_pip = |hidden_alike: f64| {
+        let config = FitConfig {
+            stabilisers: Stabilisers {
+                hidden_alike,
+                ..Stabilisers::default()
+            },
+            ..FitConfig::default()
+        };
+        Fitter::default().fit(&config, &problem, &truth).pose.angles[18]
+    };
+    let (alone, following) = (little_pip(0.0), little_pip(2.0));
+    assert!(
+        alone.abs() < 0.05 && following > 0.3,
+        "little PIP {following} with its neighbours at 1.0 (alone: {alone})"
+    );
 }
 
 #[test]

@@ -40,10 +40,11 @@ use schedule::{Keys, Schedule};
 pub const MAX_FRAMES: usize = 100_000;
 
 /// Names of the camera presets of [`camera_preset`].
-pub const CAMERA_PRESETS: &[&str] = &["vga", "hd720"];
+pub const CAMERA_PRESETS: &[&str] = &["vga", "hd720", "hd1080"];
 
 /// A standard camera by name: `vga` (640×480, 525 px focal length, as
-/// [`Camera::vga`]) or `hd720` (1280×720 with the same horizontal field of view).
+/// [`Camera::vga`]), `hd720` (1280×720) or `hd1080` (1920×1080), the HD
+/// ones with the same horizontal field of view.
 pub fn camera_preset(name: &str) -> Option<Camera> {
     match name {
         "vga" => Some(Camera::vga()),
@@ -54,6 +55,15 @@ pub fn camera_preset(name: &str) -> Option<Camera> {
             cy: 359.5,
             width: 1280,
             height: 720,
+            distortion: None,
+        }),
+        "hd1080" => Some(Camera {
+            fx: 1575.0,
+            fy: 1575.0,
+            cx: 959.5,
+            cy: 539.5,
+            width: 1920,
+            height: 1080,
             distortion: None,
         }),
         _ => None,
