@@ -50,6 +50,8 @@ pub struct ProportionsFit {
     pub cost_after: f64,
     /// Accepted steps.
     pub steps: u32,
+    /// Marker RMS over all keyframes at the start, pixels.
+    pub rms_before_px: f64,
     /// Marker RMS over all keyframes at the end, pixels: what the learned
     /// proportions leave unexplained.
     pub rms_px: f64,
@@ -89,6 +91,7 @@ pub fn fit_proportions(
     for (k, pose) in keyframes.iter_mut().zip(&poses) {
         k.pose = *pose;
     }
+    let rms_before_px = keyframe_rms(fitter, problem, &hand, keyframes);
     let mut lambda = 1e-3;
     let mut steps = 0;
     let mut kin = Kinematics::default();
@@ -132,19 +135,30 @@ pub fn fit_proportions(
             }
         }
     }
-    let (mut sum, mut count) = (0.0, 0);
-    for k in keyframes.iter() {
-        let (_, rms) = fitter.residuals_px(&frame_problem(problem, &hand, &k.targets), &k.pose);
-        let n = k.targets.count();
-        sum += rms * rms * n as f64;
-        count += n;
-    }
     ProportionsFit {
         cost_before,
         cost_after: cost,
         steps,
-        rms_px: (sum / count.max(1) as f64).sqrt(),
+        rms_before_px,
+        rms_px: keyframe_rms(fitter, problem, &hand, keyframes),
     }
+}
+
+/// Marker RMS over all keyframes at their poses, pixels.
+fn keyframe_rms(
+    fitter: &mut Fitter,
+    problem: &ProportionsProblem,
+    hand: &HandGeometry,
+    keyframes: &[Keyframe],
+) -> f64 {
+    let (mut sum, mut count) = (0.0, 0);
+    for k in keyframes {
+        let (_, rms) = fitter.residuals_px(&frame_problem(problem, hand, &k.targets), &k.pose);
+        let n = k.targets.count();
+        sum += rms * rms * n as f64;
+        count += n;
+    }
+    (sum / count.max(1) as f64).sqrt()
 }
 
 /// ½|θ/σ|².

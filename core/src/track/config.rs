@@ -68,14 +68,20 @@ pub struct ProportionsConfig {
     pub prior_sigma: f64,
     /// Marker noise the fit assumes at least, pixels.
     pub min_sigma_px: f64,
-    /// Frames fitted worse than this (marker RMS, pixels) do not become keyframes.
-    pub max_keyframe_rms_px: f64,
+    /// Frames fitted worse than this (marker RMS, millimetres at the hand)
+    /// do not become keyframes.
+    pub max_keyframe_rms_mm: f64,
     /// Learned proportions are used only if they leave at most this marker
-    /// RMS over the keyframes, pixels. On noisy markers a fit over poses and
+    /// RMS over the keyframes, millimetres at the hand, or explain enough of
+    /// it ([`Self::max_rms_share`]). On noisy markers a fit over poses and
     /// proportions together favours the proportions that let the poses
-    /// absorb the noise, and does worse than the assumed hand, so noisy
-    /// input keeps it; on clean input the learned hand explains the markers.
-    pub max_rms_px: f64,
+    /// absorb the noise, and does worse than the hand it started from, so
+    /// noisy input keeps that; on clean input the learned hand explains the
+    /// markers.
+    pub max_rms_mm: f64,
+    /// ... or if they leave at most this share of the RMS the keyframes had
+    /// with the hand the fit started from.
+    pub max_rms_share: f64,
     /// Cap on the iterations of one fit.
     pub max_iterations: u32,
 }
@@ -90,8 +96,9 @@ impl Default for ProportionsConfig {
             min_spread: 0.35,
             prior_sigma: 0.1,
             min_sigma_px: 1.0,
-            max_keyframe_rms_px: 2.0,
-            max_rms_px: 0.45,
+            max_keyframe_rms_mm: 2.0,
+            max_rms_mm: 0.45,
+            max_rms_share: 0.75,
             max_iterations: 6,
         }
     }

@@ -60,7 +60,7 @@ impl Tracker {
             || self.hand.proportions == Proportions::Measured
             || self.learning.done(config)
             || outcome.targets.count() < config.min_markers
-            || outcome.fit.rms_px > config.max_keyframe_rms_px
+            || outcome.fit.rms_px * self.mm_per_px(&outcome.fit.pose) > config.max_keyframe_rms_mm
         {
             return;
         }
@@ -138,7 +138,17 @@ impl Tracker {
             &mut self.learning.keyframes,
             &mut theta,
         );
-        if fit.rms_px <= config.max_rms_px {
+        let keyframes = self.learning.keyframes.len().max(1) as f64;
+        let mm_per_px = self
+            .learning
+            .keyframes
+            .iter()
+            .map(|k| self.mm_per_px(&k.pose))
+            .sum::<f64>()
+            / keyframes;
+        if fit.rms_px * mm_per_px <= config.max_rms_mm
+            || fit.rms_px <= config.max_rms_share * fit.rms_before_px
+        {
             self.learning.theta = Some(theta);
             self.hand = base.with_proportions(&theta.map(f64::exp));
         }
