@@ -39,7 +39,9 @@ impl RobustLoss {
 
 /// Weak priors between angles (SPEC §5.1 item 4). They worsen fully seen
 /// exact input a little and steady noisy or half-hidden input, so each has
-/// its own weight (per radian).
+/// its own weight (per radian). The likeness terms are off by default: on
+/// rendered frames (0.25, 0.25, 0.5) lowered the error about 6 %, but they
+/// slowed the simple glove's tentative fits about twofold.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct Stabilisers {
@@ -62,12 +64,12 @@ pub struct Stabilisers {
 impl Default for Stabilisers {
     fn default() -> Self {
         Stabilisers {
-            mcp_alike: 0.25,
+            mcp_alike: 0.0,
             no_crossing: 2.0,
             mcp_pip: 0.0,
-            pip_alike: 0.25,
+            pip_alike: 0.0,
             dip_two_thirds_pip: 0.5,
-            hidden_alike: 0.5,
+            hidden_alike: 0.0,
         }
     }
 }
