@@ -88,6 +88,17 @@ pub struct DetectorConfig {
     /// `company_reach` of its lengths.
     pub min_company: usize,
     pub company_reach: f64,
+    /// Simple glove: `min_glove_share` for finger-colour patches. Lower than
+    /// the wrist's: a ring has no joint bands, so rays across a finger seen
+    /// side-on leave the glove for the background within a few pixels;
+    /// `min_company` guards against coloured things in the background.
+    pub min_finger_glove_share: f64,
+    /// Simple glove: `wrist_context` and `wrist_min_area_ratio` for its
+    /// wrist band. Its palm markers are finger-colour discs as large as the
+    /// band, and the nearest (the knuckles) lie three to five of the band's
+    /// lengths away.
+    pub simple_wrist_context: f64,
+    pub simple_wrist_min_area_ratio: f64,
     /// The same for three-ring markers, whose bands lie on the glove: a
     /// colour patch in the background has no glove around it.
     pub min_ring_glove_share: f64,
@@ -120,6 +131,9 @@ impl Default for DetectorConfig {
             wrist_min_area_ratio: 1.5,
             min_company: 2,
             company_reach: 5.0,
+            min_finger_glove_share: 0.2,
+            simple_wrist_context: 5.0,
+            simple_wrist_min_area_ratio: 0.5,
         }
     }
 }
@@ -161,10 +175,11 @@ impl DetectorConfig {
             self.min_glove_share,
             self.min_ring_glove_share,
             self.min_joint_step_share,
+            self.min_finger_glove_share,
         ];
         if shares.iter().any(|s| !(0.0..=1.0).contains(s)) {
             return bad(
-                "min_share, min_glove_share, min_ring_glove_share and min_joint_step_share must be in [0, 1]",
+                "min_share, min_glove_share, min_ring_glove_share, min_joint_step_share and min_finger_glove_share must be in [0, 1]",
             );
         }
         Ok(())
@@ -328,6 +343,12 @@ impl Detector {
         let mut keep = std::mem::take(&mut self.keep);
         keep.clear();
         let simple = self.glove.kind == GloveKind::Simple;
+        let (wrist_context, wrist_min_area_ratio) = if simple {
+            let c = &self.config;
+            (c.simple_wrist_context, c.simple_wrist_min_area_ratio)
+        } else {
+            (self.config.wrist_context, self.config.wrist_min_area_ratio)
+        };
         for (i, c) in self.candidates.iter().enumerate() {
             let length = self.lengths[i];
             let near = |o: &Candidate, reach: f64| {
@@ -339,8 +360,8 @@ impl Detector {
                         Some(j) => j != Joint::Wrist && j.is_palm(),
                         None => o.marker.finger.is_some(),
                     };
-                    palm && near(o, self.config.wrist_context * length)
-                        && c.area as f64 >= self.config.wrist_min_area_ratio * o.area as f64
+                    palm && near(o, wrist_context * length)
+                        && c.area as f64 >= wrist_min_area_ratio * o.area as f64
                 })
             } else if simple {
                 let company = self
@@ -449,7 +470,7 @@ impl Detector {
                 && self.glove.has_marker(Joint::Wrist))
             .then_some((Some(Joint::Wrist), None, glove_share.min(1.0))),
             Role::Finger(finger) if self.glove.kind == GloveKind::Simple => (glove_share
-                >= self.config.min_glove_share)
+                >= self.config.min_finger_glove_share)
                 .then_some((None, Some(finger), glove_share.min(1.0))),
             Role::Finger(finger) => {
                 let total: u32 = votes.joint_type.iter().sum();
