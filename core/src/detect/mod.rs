@@ -131,7 +131,7 @@ impl Default for DetectorConfig {
             wrist_min_area_ratio: 1.5,
             min_company: 2,
             company_reach: 5.0,
-            min_finger_glove_share: 0.2,
+            min_finger_glove_share: 0.15,
             simple_wrist_context: 5.0,
             simple_wrist_min_area_ratio: 0.5,
         }
