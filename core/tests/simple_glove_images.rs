@@ -1,0 +1,117 @@
+//! The simple glove through rendered images: the detector's recall of the
+//! markers a frame shows, and a short rendered sequence tracked from the
+//! detector's finger-labelled candidates.
+
+use glovetrack_core::detect::evaluate::{DetectionScore, score_frame};
+use glovetrack_core::detect::{Detector, DetectorConfig, Glove};
+use glovetrack_core::eval::Evaluation;
+use glovetrack_core::render::{RenderConfig, Renderer, random_scene};
+use glovetrack_core::sequence::GloveName;
+use glovetrack_core::synth::{self, SynthConfig};
+use glovetrack_core::track::{Smoothing, track_recording};
+use glovetrack_core::{Camera, HandGeometry, Observation, Tracker, TrackerConfig};
+
+/// Pixels a marker must show to count as visible (as `synth --images`).
+const MIN_VISIBLE_AREA: u32 = 20;
+
+/// Detection scores over rendered random scenes: all markers, fingertips.
+fn scores(config: DetectorConfig, seed: u64, frames: u64) -> (DetectionScore, DetectionScore) {
+    let (glove, camera, hand) = (Glove::simple(), Camera::vga(), HandGeometry::default());
+    let mut renderer = Renderer::default();
+    let mut detector = Detector::new(&glove, config).unwrap();
+    let (mut all, mut tips) = (DetectionScore::default(), DetectionScore::default());
+    for i in 0..frames {
+        let scene = random_scene(&hand, &camera, seed, i, 4.0 / 255.0, 0.5);
+        let out = renderer
+            .render(
+                &camera,
+                &hand,
+                &scene.pose,
+                &glove,
+                &scene.config,
+                scene.seed,
+            )
+            .unwrap();
+        let found = detector.detect(&out.image.view());
+        all.add(&score_frame(found, &out.markers, MIN_VISIBLE_AREA));
+        let tip_truth: Vec<_> = out
+            .markers
+            .iter()
+            .filter(|m| m.joint.segment() == Some(3))
+            .cloned()
+            .collect();
+        tips.add(&score_frame(found, &tip_truth, MIN_VISIBLE_AREA));
+    }
+    (all, tips)
+}
+
+#[test]
+fn the_detector_finds_nearly_every_visible_simple_glove_marker_with_few_wrong_labels() {
+    let (all, tips) = scores(DetectorConfig::default(), 3, 40);
+    assert!(all.recall() > 0.95, "{all:?}");
+    assert!(all.wrong_per_frame() < 0.5, "{all:?}");
+    // A fingertip cap has the glove on one side only.
+    assert!(tips.recall() > 0.9, "{tips:?}");
+}
+
+#[test]
+fn the_simple_glove_thresholds_find_more_markers_than_the_wrist_and_unique_glove_ones() {
+    let d = DetectorConfig::default();
+    let shared = DetectorConfig {
+        min_finger_glove_share: d.min_glove_share,
+        simple_wrist_context: d.wrist_context,
+        simple_wrist_min_area_ratio: d.wrist_min_area_ratio,
+        ..d.clone()
+    };
+    let (own, _) = scores(d, 4, 20);
+    let (borrowed, _) = scores(shared, 4, 20);
+    assert!(
+        own.recall() > borrowed.recall() + 0.05,
+        "{own:?} vs {borrowed:?}"
+    );
+}
+
+#[test]
+fn a_short_rendered_simple_glove_sequence_is_tracked_from_its_detections_within_twelve_millimetres()
+{
+    let seq = synth::generate(&SynthConfig {
+        glove: GloveName::Simple,
+        frames: 24,
+        seed: 5,
+        ..SynthConfig::default()
+    })
+    .unwrap();
+    let hand = seq.hand.geometry().unwrap();
+    let glove = Glove::simple();
+    let mut renderer = Renderer::default();
+    let mut detector = Detector::new(&glove, DetectorConfig::default()).unwrap();
+    let frames: Vec<(f64, Vec<Observation>)> = seq
+        .frames
+        .iter()
+        .enumerate()
+        .map(|(i, f)| {
+            let pose = f.truth.as_ref().unwrap().params.to_pose();
+            let config = RenderConfig::default();
+            let out = renderer
+                .render(&seq.camera, &hand, &pose, &glove, &config, i as u64)
+                .unwrap();
+            let found = detector.detect(&out.image.view());
+            (f.t, found.iter().map(|c| c.marker.observation()).collect())
+        })
+        .collect();
+    let mut setup = Tracker::new(seq.camera.clone(), hand.clone(), TrackerConfig::default())
+        .with_markers(&glove.markers);
+    setup.set_marker_model(glove.marker_model(&hand, true));
+    for smoothing in [Smoothing::Depth, Smoothing::Causal] {
+        let descriptors = track_recording(&setup, &frames, smoothing);
+        let mut e = Evaluation::default();
+        for (d, f) in descriptors.iter().zip(&seq.frames) {
+            e.add(d, f.truth.as_ref().unwrap());
+        }
+        let r = e.report();
+        // 10.0 mm steadied and 10.2 mm causal; the glove and wrist
+        // thresholds shared with the unique glove gave 12.4 and 13.2.
+        assert!(r.mpjpe_mm < 11.5, "{smoothing:?}: {r:?}");
+        assert!(r.lost_share == 0.0, "{smoothing:?}: {r:?}");
+    }
+}
