@@ -1507,19 +1507,11 @@ async fn a_session_learns_a_hand_given_by_length_and_shows_it_for_reuse() {
         glovetrack::core::Handedness::Right,
     )
     .unwrap();
-    let worst = |h: &glovetrack::core::HandGeometry| {
-        h.bones
-            .iter()
-            .flatten()
-            .zip(truth.bones.iter().flatten())
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f64::max)
-    };
     assert!(
-        worst(&learned) < worst(&assumed),
+        learned.largest_bone_difference(&truth) < assumed.largest_bone_difference(&truth),
         "learned {} m, assumed {} m",
-        worst(&learned),
-        worst(&assumed)
+        learned.largest_bone_difference(&truth),
+        assumed.largest_bone_difference(&truth)
     );
     // The learned hand, given back, is a measured one.
     let again = create(json!({"reference_joints": hand["reference_joints"]})).await;

@@ -35,13 +35,10 @@ impl TrackArgs {
     }
 }
 
-/// The smoothing the `--causal` and `--smooth` flags ask for.
+/// The smoothing the `--causal` and `--smooth` flags ask for (clap keeps
+/// them apart; were both set, causal would win).
 pub fn smoothing(causal: bool, smooth: bool) -> Smoothing {
-    match (causal, smooth) {
-        (true, _) => Smoothing::Causal,
-        (false, true) => Smoothing::Passes,
-        (false, false) => Smoothing::Depth,
-    }
+    Smoothing::from_flags(causal, smooth).unwrap_or(Smoothing::Causal)
 }
 
 pub fn run(args: TrackArgs) -> Result<(), CliError> {

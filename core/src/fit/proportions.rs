@@ -335,13 +335,24 @@ mod tests {
             .collect()
     }
 
-    fn bone_error(a: &HandGeometry, b: &HandGeometry) -> f64 {
-        a.bones
-            .iter()
-            .flatten()
-            .zip(b.bones.iter().flatten())
-            .map(|(x, y)| (x - y).abs())
-            .fold(0.0, f64::max)
+    /// Runs the fit over `keyframes` from `theta`, on a VGA camera with markers on the joints.
+    fn learn(
+        assumed: &HandGeometry,
+        keyframes: &mut [Keyframe],
+        free: &[bool; NUM_PROPORTIONS],
+        max_iterations: u32,
+        theta: &mut LogProportions,
+    ) -> ProportionsFit {
+        let problem = ProportionsProblem {
+            base: assumed,
+            markers: &MarkerModel::on_joints(),
+            camera: &Camera::vga(),
+            fit: &FitConfig::default(),
+            prior_sigma: 0.1,
+            free,
+            max_iterations,
+        };
+        fit_proportions(&mut Fitter::default(), &problem, keyframes, theta)
     }
 
     #[test]
@@ -352,22 +363,17 @@ mod tests {
             std::array::from_fn(|_| 1.0 + rng.random_range(-0.08..0.08));
         let truth = assumed.with_proportions(&true_factors);
         let mut keyframes = keyframes_of(&truth, &assumed, 12);
-        let camera = Camera::vga();
-        let markers = MarkerModel::on_joints();
-        let problem = ProportionsProblem {
-            base: &assumed,
-            markers: &markers,
-            camera: &camera,
-            fit: &FitConfig::default(),
-            prior_sigma: 0.1,
-            free: &[true; NUM_PROPORTIONS],
-            max_iterations: 20,
-        };
         let mut theta = [0.0; NUM_PROPORTIONS];
-        let before = bone_error(&assumed, &truth);
-        let fit = fit_proportions(&mut Fitter::default(), &problem, &mut keyframes, &mut theta);
+        let before = assumed.largest_bone_difference(&truth);
+        let fit = learn(
+            &assumed,
+            &mut keyframes,
+            &[true; NUM_PROPORTIONS],
+            20,
+            &mut theta,
+        );
         let learned = assumed.with_proportions(&theta.map(f64::exp));
-        let after = bone_error(&learned, &truth);
+        let after = learned.largest_bone_difference(&truth);
         assert!(fit.cost_after < 0.1 * fit.cost_before, "{fit:?}");
         assert!(
             after < 0.25 * before && after < 1.5e-3,
@@ -380,19 +386,14 @@ mod tests {
     fn keyframes_of_the_assumed_hand_teach_nothing() {
         let assumed = HandGeometry::from_hand_length(0.17, Handedness::Left).unwrap();
         let mut keyframes = keyframes_of(&assumed, &assumed, 6);
-        let camera = Camera::vga();
-        let markers = MarkerModel::on_joints();
-        let problem = ProportionsProblem {
-            base: &assumed,
-            markers: &markers,
-            camera: &camera,
-            fit: &FitConfig::default(),
-            prior_sigma: 0.1,
-            free: &[true; NUM_PROPORTIONS],
-            max_iterations: 10,
-        };
         let mut theta = [0.0; NUM_PROPORTIONS];
-        fit_proportions(&mut Fitter::default(), &problem, &mut keyframes, &mut theta);
+        learn(
+            &assumed,
+            &mut keyframes,
+            &[true; NUM_PROPORTIONS],
+            10,
+            &mut theta,
+        );
         // Only the fit's weak stabilisers, which exact shapes do not quite
         // satisfy, may move it, and by well under 1 %.
         assert!(theta.iter().all(|t| t.abs() < 0.01), "{theta:?}");
@@ -403,23 +404,12 @@ mod tests {
         let assumed = HandGeometry::from_hand_length(0.185, Handedness::Right).unwrap();
         let truth = assumed.with_proportions(&[1.06; NUM_PROPORTIONS]);
         let mut keyframes = keyframes_of(&truth, &assumed, 8);
-        let camera = Camera::vga();
-        let markers = MarkerModel::on_joints();
         let mut free = [true; NUM_PROPORTIONS];
         free[4] = false;
         free[10] = false;
-        let problem = ProportionsProblem {
-            base: &assumed,
-            markers: &markers,
-            camera: &camera,
-            fit: &FitConfig::default(),
-            prior_sigma: 0.1,
-            free: &free,
-            max_iterations: 10,
-        };
         let mut theta = [0.0; NUM_PROPORTIONS];
         theta[10] = 0.02;
-        let fit = fit_proportions(&mut Fitter::default(), &problem, &mut keyframes, &mut theta);
+        let fit = learn(&assumed, &mut keyframes, &free, 10, &mut theta);
         assert!(fit.steps > 0 && fit.cost_after < fit.cost_before, "{fit:?}");
         assert_eq!((theta[4], theta[10]), (0.0, 0.02));
     }

@@ -310,6 +310,17 @@ impl HandGeometry {
         crate::model::forward_kinematics(self, &flat).map(|p| [p.x, p.y, p.z])
     }
 
+    /// The largest difference between a bone of this hand and the same
+    /// bone of `other`, metres (how far two hands' proportions are apart).
+    pub fn largest_bone_difference(&self, other: &HandGeometry) -> f64 {
+        self.bones
+            .iter()
+            .flatten()
+            .zip(other.bones.iter().flatten())
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max)
+    }
+
     /// Wrist to middle fingertip with the hand flat, metres.
     pub fn hand_length(&self) -> f64 {
         self.palm[Finger::Middle.index()].norm()

@@ -35,6 +35,19 @@ pub enum Smoothing {
     Passes,
 }
 
+impl Smoothing {
+    /// The smoothing a `causal` and a `smooth` flag ask for; `None` when
+    /// both are set (they exclude each other).
+    pub fn from_flags(causal: bool, smooth: bool) -> Option<Smoothing> {
+        match (causal, smooth) {
+            (true, true) => None,
+            (true, false) => Some(Smoothing::Causal),
+            (false, true) => Some(Smoothing::Passes),
+            (false, false) => Some(Smoothing::Depth),
+        }
+    }
+}
+
 /// Tracks a recording (each frame's timestamp and candidates) with a fresh
 /// copy of `setup`.
 pub fn track_recording(

@@ -323,16 +323,6 @@ fn track_path(
     (tracker, total / frames as f64)
 }
 
-/// Largest bone length difference between two hands, metres.
-fn worst_bone(a: &HandGeometry, b: &HandGeometry) -> f64 {
-    a.bones
-        .iter()
-        .flatten()
-        .zip(b.bones.iter().flatten())
-        .map(|(x, y)| (x - y).abs())
-        .fold(0.0, f64::max)
-}
-
 /// Another person's hand: the default one with its palm and bones stretched
 /// by up to 7 %, at the same length.
 fn another_hand() -> HandGeometry {
@@ -360,10 +350,11 @@ fn an_assumed_hand_learns_its_proportions_from_exact_markers() {
         crate::model::Proportions::Learned
     );
     assert!(
-        worst_bone(tracker.hand(), &truth) < 0.5 * worst_bone(&assumed, &truth),
+        tracker.hand().largest_bone_difference(&truth)
+            < 0.5 * assumed.largest_bone_difference(&truth),
         "bones off by {} m, assumed {} m",
-        worst_bone(tracker.hand(), &truth),
-        worst_bone(&assumed, &truth)
+        tracker.hand().largest_bone_difference(&truth),
+        assumed.largest_bone_difference(&truth)
     );
     assert!((tracker.hand().hand_length() - truth.hand_length()).abs() < 1e-9);
     assert!(

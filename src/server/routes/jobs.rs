@@ -51,14 +51,8 @@ pub struct SequenceOptions {
 
 impl SequenceOptions {
     fn smoothing(&self) -> Result<Smoothing, ApiError> {
-        match (self.causal, self.smooth) {
-            (true, true) => Err(ApiError::Malformed(
-                "causal and smooth exclude each other".into(),
-            )),
-            (true, false) => Ok(Smoothing::Causal),
-            (false, true) => Ok(Smoothing::Passes),
-            (false, false) => Ok(Smoothing::Depth),
-        }
+        Smoothing::from_flags(self.causal, self.smooth)
+            .ok_or_else(|| ApiError::Malformed("causal and smooth exclude each other".into()))
     }
 }
 
