@@ -46,6 +46,7 @@ pub struct Classifier {
     min_sum: u32,
     glove_max_sum: u32,
     white_min_sum: u32,
+    white_grow_min_sum: u32,
     seed_radius: f64,
     grow_radius: f64,
     white_radius: f64,
@@ -75,6 +76,7 @@ impl Classifier {
             min_sum,
             glove_max_sum: config.glove_max_sum,
             white_min_sum: config.white_min_sum,
+            white_grow_min_sum: config.white_grow_min_sum,
             seed_radius: config.seed_radius,
             grow_radius: config.grow_radius,
             white_radius: config.white_radius,
@@ -126,16 +128,19 @@ impl Classifier {
         }
     }
 
-    /// The achromatic colour counts only when bright; dim pixels of no
-    /// colour are the glove (its highlights lift it above `min_sum`).
+    /// The achromatic colour seeds only when bright and grows only when
+    /// fairly bright; dim pixels of no colour are the glove (its highlights
+    /// lift it above `min_sum`).
     #[inline(always)]
     fn intensity_rule(&self, code: u8, sum: u32) -> u8 {
         let class = code & CLASS_MASK;
         let white = Some(class) == self.achromatic;
         if (white || class == BACKGROUND) && sum < self.glove_max_sum {
             DARK
-        } else if white && sum < self.white_min_sum {
+        } else if white && sum < self.white_grow_min_sum {
             BACKGROUND
+        } else if white && sum < self.white_min_sum {
+            class
         } else {
             code
         }
@@ -194,7 +199,10 @@ mod tests {
             }
         }
         assert_eq!(c.classify(20, 20, 20), DARK);
-        assert_eq!(c.classify(128, 128, 128), BACKGROUND);
+        // Mid grey can grow the white band but not seed it; darker grey is background.
+        let white = FIRST_COLOUR + glove.colour_index("white").unwrap() as u8;
+        assert_eq!(c.classify(140, 140, 140), white);
+        assert_eq!(c.classify(90, 90, 90), BACKGROUND);
     }
 
     #[test]

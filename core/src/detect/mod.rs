@@ -39,8 +39,18 @@ pub struct DetectorConfig {
     /// R+G+B below which a pixel of no palette colour (or a grey one) is
     /// the glove: black cloth with a highlight.
     pub glove_max_sum: u32,
-    /// R+G+B below which an achromatic pixel is grey background, not the white band.
+    /// R+G+B from which an achromatic pixel can seed the white band.
     pub white_min_sum: u32,
+    /// R+G+B from which an achromatic pixel can grow a white region seeded
+    /// brighter: the band round the forearm turns grey on its side away
+    /// from the light, and a centroid of its lit side alone is pulled
+    /// toward the light by a third of the band's width. Grey background
+    /// with no bright pixel of its own still has no seed, but a band that
+    /// touches mid-grey background can merge with it and be dropped as too
+    /// large: 400 keeps recall at 98 % (`detect --bench`: 480 gives 98.5 %,
+    /// 360 gives 97.4 %) and brings the wrist nearer its band's centroid
+    /// (one 640×480 sequence: 2.5 px off at 480, 1.7 at 420, 1.0 at 360).
+    pub white_grow_min_sum: u32,
     /// Chromaticity distance within which a pixel can be the (achromatic)
     /// wrist colour: tighter than `grow_radius`, since every pastel or
     /// greyish background lies within 0.15 of grey.
@@ -112,6 +122,7 @@ impl Default for DetectorConfig {
             min_sum: 100,
             glove_max_sum: 150,
             white_min_sum: 480,
+            white_grow_min_sum: 400,
             white_radius: 0.06,
             min_area: 10,
             max_area_share: 0.005,
@@ -155,6 +166,9 @@ impl DetectorConfig {
         }
         if self.min_sum > 765 || self.white_min_sum > 765 {
             return bad("min_sum and white_min_sum are R+G+B sums, at most 765");
+        }
+        if self.white_grow_min_sum > self.white_min_sum {
+            return bad("white_grow_min_sum must not exceed white_min_sum");
         }
         let share_ok = |v: f64| v > 0.0 && v <= 1.0;
         if !(share_ok(self.max_area_share) && share_ok(self.max_marker_area_share)) {

@@ -55,10 +55,18 @@ pub struct Stabilisers {
     pub pip_alike: f64,
     /// DIP flexion close to ⅔ of PIP flexion (the common anatomical coupling).
     pub dip_two_thirds_pip: f64,
-    /// Added to `mcp_alike` and `pip_alike` for a pair of neighbouring
-    /// fingers one of which has no marker beyond its MCP: a hidden finger
-    /// follows its neighbours rather than only its own past.
-    pub hidden_alike: f64,
+    /// Pull of a finger that has no marker beyond its MCP toward
+    /// [`Self::hidden_curl_target`]. Its rings go all round it, so a finger
+    /// that shows none of them is most likely curled behind the hand; with
+    /// only its past to go by it would hold whatever shape it was last seen
+    /// in. Against the motion term (σ 0.15 rad) a weight of 3 lets a hidden
+    /// finger settle into the curl over about ten frames. Off by default:
+    /// on rendered frames (seeds 911–914) weights 1 to 3 lowered the
+    /// angle error of hidden fingers (10.7° → 8.7°) without lowering
+    /// MPJPE, which their MCP flexion governs.
+    pub hidden_curl: f64,
+    /// MCP, PIP and DIP flexion (radians) a hidden finger curls toward.
+    pub hidden_curl_target: [f64; 3],
 }
 
 impl Default for Stabilisers {
@@ -69,7 +77,8 @@ impl Default for Stabilisers {
             mcp_pip: 0.0,
             pip_alike: 0.0,
             dip_two_thirds_pip: 0.5,
-            hidden_alike: 0.0,
+            hidden_curl: 0.0,
+            hidden_curl_target: [75f64.to_radians(), 90f64.to_radians(), 55f64.to_radians()],
         }
     }
 }

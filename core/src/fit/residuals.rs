@@ -193,14 +193,8 @@ fn add_stabilisers(config: &FitConfig, problem: &Problem, pose: &Pose, acc: &mut
     // A finger none of whose points beyond the MCP has a marker.
     let hidden = |f: usize| (2..5).all(|k| !problem.targets.has(4 * f + k));
     for f in 1..4 {
-        let follow = if hidden(f) || hidden(f + 1) {
-            s.hidden_alike
-        } else {
-            0.0
-        };
-        let mcp_alike = s.mcp_alike + follow;
-        if mcp_alike > 0.0 {
-            let w = mcp_alike;
+        if s.mcp_alike > 0.0 {
+            let w = s.mcp_alike;
             acc.row2(
                 angle(f, MCP),
                 w,
@@ -209,9 +203,8 @@ fn add_stabilisers(config: &FitConfig, problem: &Problem, pose: &Pose, acc: &mut
                 w * (a(f, MCP) - a(f + 1, MCP)),
             );
         }
-        let pip_alike = s.pip_alike + follow;
-        if pip_alike > 0.0 {
-            let w = pip_alike;
+        if s.pip_alike > 0.0 {
+            let w = s.pip_alike;
             acc.row2(
                 angle(f, PIP),
                 w,
@@ -241,6 +234,12 @@ fn add_stabilisers(config: &FitConfig, problem: &Problem, pose: &Pose, acc: &mut
             let w = s.dip_two_thirds_pip;
             let r = w * (a(f, DIP) - 2.0 / 3.0 * a(f, PIP));
             acc.row2(angle(f, DIP), w, angle(f, PIP), -w * 2.0 / 3.0, r);
+        }
+        if s.hidden_curl > 0.0 && hidden(f) {
+            let w = s.hidden_curl;
+            for (k, target) in [MCP, PIP, DIP].into_iter().zip(s.hidden_curl_target) {
+                acc.row1(angle(f, k), w, w * (a(f, k) - target));
+            }
         }
     }
 }

@@ -57,7 +57,8 @@ fn gradient_of_every_residual_block_matches_central_differences() {
             mcp_pip: 0.4,
             pip_alike: 0.6,
             dip_two_thirds_pip: 0.5,
-            hidden_alike: 0.8,
+            hidden_curl: 0.8,
+            ..Stabilisers::default()
         },
         ..FitConfig::default()
     };
@@ -77,7 +78,7 @@ fn gradient_of_every_residual_block_matches_central_differences() {
         // A far-off marker puts the robust loss in its tail.
         targets.uv[8].x += 60.0;
         targets.clear(15);
-        // The little finger shows nothing beyond its MCP: `hidden_alike` is live.
+        // The little finger shows nothing beyond its MCP: `hidden_curl` is live.
         for j in 18..21 {
             targets.clear(j);
         }
@@ -135,7 +136,7 @@ fn exact_markers_are_fitted_back_to_the_true_joints() {
             no_crossing: 0.0,
             pip_alike: 0.0,
             dip_two_thirds_pip: 0.0,
-            hidden_alike: 0.0,
+            hidden_curl: 0.0,
             ..Stabilisers::default()
         },
         ..FitConfig::default()
@@ -239,16 +240,11 @@ fn hidden_joints_follow_the_prior() {
 }
 
 #[test]
-fn a_hidden_finger_follows_its_neighbours_when_asked() {
+fn a_hidden_finger_settles_into_a_curl_and_a_seen_one_does_not() {
     let camera = Camera::vga();
     let hand = HandGeometry::default();
     let mut rng = ChaCha8Rng::seed_from_u64(10);
-    let mut truth = random_pose(&mut rng, &hand);
-    for f in 1..5 {
-        truth.angles[4 * f + 1] = 0.9;
-        truth.angles[4 * f + 2] = 1.0;
-        truth.angles[4 * f + 3] = 0.6;
-    }
+    let truth = random_pose(&mut rng, &hand);
     let mut targets = exact_targets(&hand, &camera, &truth);
     for j in 18..21 {
         targets.clear(j);
@@ -270,21 +266,34 @@ fn a_hidden_finger_follows_its_neighbours_when_asked() {
         prior: Some(&prior),
         active: &ALL_ACTIVE,
     };
-    let little_pip = |hidden_alike: f64| {
+    let fit = |hidden_curl: f64| {
         let config = FitConfig {
             stabilisers: Stabilisers {
-                hidden_alike,
+                hidden_curl,
                 ..Stabilisers::default()
             },
             ..FitConfig::default()
         };
-        Fitter::default().fit(&config, &problem, &truth).pose.angles[18]
+        Fitter::default().fit(&config, &problem, &truth).pose
     };
-    let (alone, following) = (little_pip(0.0), little_pip(2.0));
+    let (alone, curling) = (fit(0.0), fit(3.0));
+    let target = Stabilisers::default().hidden_curl_target;
     assert!(
-        alone.abs() < 0.05 && following > 0.3,
-        "little PIP {following} with its neighbours at 1.0 (alone: {alone})"
+        alone.angles[18].abs() < 0.05 && curling.angles[18] > 0.5 * target[1],
+        "little PIP {} toward {} (without the pull: {})",
+        curling.angles[18],
+        target[1],
+        alone.angles[18]
     );
+    // The seen fingers keep the shape they have without the pull.
+    for k in 4..16 {
+        assert!(
+            (curling.angles[k] - alone.angles[k]).abs() < 0.02,
+            "angle {k}: {} vs {}",
+            curling.angles[k],
+            alone.angles[k]
+        );
+    }
 }
 
 #[test]

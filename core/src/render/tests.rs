@@ -68,6 +68,60 @@ fn an_open_hand_facing_the_camera_shows_every_marker_near_its_joint() {
 }
 
 #[test]
+fn the_wrist_band_is_found_on_its_side_away_from_the_light_too() {
+    let glove = Glove::unique();
+    let seq = crate::synth::generate(&crate::synth::SynthConfig {
+        frames: 60,
+        seed: 5,
+        ..Default::default()
+    })
+    .unwrap();
+    let hand = seq.hand.geometry().unwrap();
+    let mut renderer = Renderer::default();
+    // Mean distance of the detected wrist from the band's true centroid.
+    let mut offset = |white_grow_min_sum: u32| {
+        let config = DetectorConfig {
+            white_grow_min_sum,
+            ..DetectorConfig::default()
+        };
+        let mut detector = Detector::new(&glove, config).unwrap();
+        let (mut sum, mut found) = (0.0, 0);
+        for (i, frame) in seq.frames.iter().enumerate().step_by(4) {
+            let pose = frame.truth.as_ref().unwrap().params.to_pose();
+            let out = renderer
+                .render(
+                    &seq.camera,
+                    &hand,
+                    &pose,
+                    &glove,
+                    &RenderConfig::default(),
+                    i as u64,
+                )
+                .unwrap();
+            let Some([x, y]) = out.marker(Joint::Wrist).and_then(|m| m.centroid) else {
+                continue;
+            };
+            let wrist = detector
+                .detect(&out.image.view())
+                .iter()
+                .find(|c| c.marker.joint == Some(Joint::Wrist));
+            if let Some(c) = wrist {
+                sum += (c.marker.x - x).hypot(c.marker.y - y);
+                found += 1;
+            }
+        }
+        assert!(found >= 8, "wrist found in {found} frames");
+        sum / found as f64
+    };
+    let lit_only = offset(DetectorConfig::default().white_min_sum);
+    let grown = offset(DetectorConfig::default().white_grow_min_sum);
+    assert!(
+        grown < 0.6 * lit_only,
+        "wrist {grown:.2} px from its centroid when grown, {lit_only:.2} px from the lit side alone"
+    );
+}
+
+#[test]
 fn a_finger_in_front_of_another_hides_its_markers() {
     let camera = Camera::vga();
     let hand = HandGeometry::default();

@@ -149,7 +149,7 @@ impl Default for PredictionConfig {
             model: PredictionModel::ConstantVelocity,
             velocity_gain: 1.5,
             velocity_share: 0.6,
-            velocity_decay: 0.3,
+            velocity_decay: 0.51,
             max_gap: 0.5,
             sigma_position: 0.01,
             sigma_orientation: 0.1,

@@ -84,9 +84,6 @@ impl Motion {
                 if i >= ANGLES && (i - ANGLES) % 4 != DISTAL {
                     self.velocity[i] *= 1.0 - config.velocity_decay * (1.0 - alpha);
                 }
-                if i >= 6 && (i - 6) % 4 != 3 {
-                    self.velocity[i] *= 1.0 - config.velocity_decay * (1.0 - alpha);
-                }
             }
         } else {
             self.previous_velocity = self.velocity;

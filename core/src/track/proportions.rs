@@ -111,13 +111,14 @@ impl Tracker {
         // weighed as noise, it would set the keyframes' good points aside.
         let mut fit_config = self.scratch.fit_config.clone();
         fit_config.marker_sigma_px = fit_config.marker_sigma_px.max(config.min_sigma_px);
-        // Likeness between fingers is a prior on poses that shapes could
-        // satisfy: left in, it would teach the bones to make fingers alike.
+        // Likeness between fingers and the hidden curl are priors on poses
+        // that shapes could satisfy: left in, they would teach the bones
+        // to make fingers alike or curled.
         let stabilisers = &mut fit_config.stabilisers;
         (
             stabilisers.mcp_alike,
             stabilisers.pip_alike,
-            stabilisers.hidden_alike,
+            stabilisers.hidden_curl,
         ) = (0.0, 0.0, 0.0);
         // Refits start from the keyframe's last pose, a small change away.
         fit_config.max_iterations = fit_config.max_iterations.min(REFIT_ITERATIONS);
