@@ -130,6 +130,12 @@ pub struct PredictionConfig {
     /// Share of a finger's angle velocities lost each frame in which none of
     /// its points has a marker: a hidden finger stops drifting. 0 turns it off.
     pub velocity_decay: f64,
+    /// Share of the velocity kept after an `uncertain` frame (too few
+    /// markers, a poor fit, or many set aside). Such a fit's change from
+    /// the last one is as likely a drift as a motion; carried on at full
+    /// speed, it can run a hand seen by four or five markers away along
+    /// the view ray.
+    pub uncertain_velocity_keep: f64,
     /// Gaps longer than this (seconds) predict no motion across them.
     pub max_gap: f64,
     /// Motion-term standard deviation of the wrist position, metres.
@@ -150,6 +156,7 @@ impl Default for PredictionConfig {
             velocity_gain: 1.5,
             velocity_share: 0.6,
             velocity_decay: 0.51,
+            uncertain_velocity_keep: 0.0,
             max_gap: 0.5,
             sigma_position: 0.01,
             sigma_orientation: 0.1,

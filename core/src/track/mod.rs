@@ -823,6 +823,11 @@ impl Tracker {
             }
             _ => self.motion = Some(Motion::start(outcome.fit.pose, t)),
         }
+        if status == Status::Uncertain
+            && let Some(m) = &mut self.motion
+        {
+            m.damp_velocity(self.config.prediction.uncertain_velocity_keep);
+        }
     }
 
     /// A frame with no usable markers: the prediction, flagged.

@@ -94,6 +94,13 @@ impl Motion {
         self.updates += 1;
     }
 
+    /// Keeps only `keep` of the velocity: after a frame the markers hardly
+    /// fix, what it moved by is no speed to go on at.
+    pub fn damp_velocity(&mut self, keep: f64) {
+        self.velocity *= keep;
+        self.previous_velocity *= keep;
+    }
+
     /// The motion-continuity term around a predicted pose, with no motion known.
     pub fn base_prior(config: &PredictionConfig, predicted: Pose) -> Prior {
         let mut sigma = [config.sigma_angle; NUM_PARAMS];

@@ -416,3 +416,51 @@ fn steadying_the_depth_helps_a_noisy_recording_and_leaves_an_exact_one_be() {
         }
     }
 }
+
+#[test]
+fn a_hand_seen_by_too_few_markers_does_not_run_on_at_its_last_speed() {
+    let hand = HandGeometry::default();
+    let camera = Camera::vga();
+    // The hand comes toward the camera at 0.6 m/s, then stops where only
+    // four markers show.
+    let at = |i: usize| {
+        let mut pose = path(0, 30.0);
+        pose.position.z -= 0.02 * i.min(15) as f64;
+        pose
+    };
+    let few = [
+        Joint::ThumbCmc,
+        Joint::ThumbMcp,
+        Joint::IndexPip,
+        Joint::IndexDip,
+    ];
+    let depth_error = |uncertain_velocity_keep: f64| {
+        let config = TrackerConfig {
+            prediction: PredictionConfig {
+                uncertain_velocity_keep,
+                ..PredictionConfig::default()
+            },
+            ..TrackerConfig::default()
+        };
+        let mut tracker = Tracker::new(camera.clone(), hand.clone(), config);
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let mut d = None;
+        for i in 0..30 {
+            let mut seen = markers(&hand, &camera, &at(i), 0.0, &mut rng);
+            if i > 15 {
+                seen.retain(|o| matches!(o.label, Label::Joint(j) if few.contains(&j)));
+            }
+            d = Some(tracker.track(i as f64 / 30.0, &seen));
+        }
+        let d = d.unwrap();
+        assert_eq!(d.status, Status::Uncertain);
+        (d.params.position[2] - at(29).position.z).abs()
+    };
+    let (carried, stopped) = (depth_error(1.0), depth_error(0.0));
+    assert!(
+        stopped < 0.5 * carried && stopped < 0.02,
+        "depth {:.1} mm off when the speed is dropped, {:.1} mm when carried on",
+        1e3 * stopped,
+        1e3 * carried
+    );
+}
