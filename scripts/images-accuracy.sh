@@ -7,7 +7,8 @@
 #   joints          - the same detections, taken to lie on the joints
 #   exact           - the visible joints' own projections
 # Usage: scripts/images-accuracy.sh [SEED...]   (default seeds 901-904;
-# tune on others). FRAMES (default 300) sets the length of each sequence.
+# tune on others). FRAMES (default 300) sets the length of each sequence,
+# CAMERA (default vga; hd720, hd1080) the camera preset.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release --quiet
@@ -17,8 +18,9 @@ trap 'rm -rf "$dir"' EXIT
 seeds=("${@:-901 902 903 904}")
 seeds=(${seeds[@]})
 frames=${FRAMES:-300}
+camera=${CAMERA:-vga}
 for s in "${seeds[@]}"; do
-  $G synth --frames "$frames" --seed "$s" --images "$dir/frames-$s" -o "$dir/images-$s.json"
+  $G synth --frames "$frames" --seed "$s" --camera "$camera" --images "$dir/frames-$s" -o "$dir/images-$s.json"
   python3 - "$dir/images-$s.json" "$dir/exact-$s.json" "$dir/joints-$s.json" gloves/unique.json <<'PY'
 import json, sys
 images, exact, joints, glove = sys.argv[1:5]
