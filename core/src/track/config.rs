@@ -127,8 +127,9 @@ pub struct PredictionConfig {
     /// trades a little lag for much less noise from the velocity estimate; the
     /// motion term widens with speed instead ([`Self::speed_share`]).
     pub velocity_share: f64,
-    /// Share of a finger's angle velocities lost each frame in which none of
-    /// its points has a marker: a hidden finger stops drifting. 0 turns it off.
+    /// Share of a finger angle's velocity lost each frame, times the share
+    /// of the angle the markers leave undetermined (1 − its gain): a hidden
+    /// finger stops drifting. 0 turns it off.
     pub velocity_decay: f64,
     /// Share of the velocity kept after an `uncertain` frame (too few
     /// markers, a poor fit, or many set aside). Such a fit's change from
