@@ -539,3 +539,31 @@ pub fn detect_markers(
     let mut detector = Detector::new(glove, config.clone())?;
     Ok(detector.detect(image).to_vec())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn meaningless_thresholds_are_refused_with_the_rule_they_break() {
+        let glove = Glove::unique();
+        let refused = |config: DetectorConfig| match Detector::new(&glove, config) {
+            Err(e) => e.to_string(),
+            Ok(_) => String::from("accepted"),
+        };
+        let grow_above_seed = refused(DetectorConfig {
+            white_grow_min_sum: 500,
+            ..DetectorConfig::default()
+        });
+        assert!(
+            grow_above_seed.contains("white_grow_min_sum"),
+            "{grow_above_seed}"
+        );
+        let radii = refused(DetectorConfig {
+            seed_radius: 0.2,
+            ..DetectorConfig::default()
+        });
+        assert!(radii.contains("seed_radius"), "{radii}");
+        assert!(Detector::new(&glove, DetectorConfig::default()).is_ok());
+    }
+}
