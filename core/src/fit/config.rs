@@ -61,9 +61,9 @@ pub struct Stabilisers {
     /// only its past to go by it would hold whatever shape it was last seen
     /// in. Against the motion term (σ 0.15 rad) a weight of 3 lets a hidden
     /// finger settle into the curl over about ten frames. Off by default:
-    /// on rendered frames (seeds 911–914) weights 1 to 3 lowered the
-    /// angle error of hidden fingers (10.7° → 8.7°) without lowering
-    /// MPJPE, which their MCP flexion governs.
+    /// on rendered frames (seeds 911–914) a weight of 3 lowered the mean
+    /// angle error (10.7° → 8.7°) but not MPJPE, which hidden fingers'
+    /// MCP flexion governs (weights 0.5 to 6 moved it by −0.7 to +1.3 mm).
     pub hidden_curl: f64,
     /// MCP, PIP and DIP flexion (radians) a hidden finger curls toward.
     pub hidden_curl_target: [f64; 3],
