@@ -89,8 +89,11 @@ pub struct DetectorConfig {
     /// share of steps within twice MAXDEPTH past the edge that must land on
     /// the dark glove.
     pub min_glove_share: f64,
-    /// A wrist candidate needs a palm marker within this many of its own
-    /// lengths (the wrist to the knuckles is about twice the wrist's width).
+    /// A wrist candidate needs another marker within this many of its own
+    /// lengths (the wrist to the knuckles is about twice the wrist's width,
+    /// to the PIPs three times). Any marker, not only the palm's: with the
+    /// palm toward the camera the discs on its back are hidden, and a rule
+    /// that asked for them dropped 11 % of the wrists on 640×480 renders.
     pub wrist_context: f64,
     /// ... and must be at least this many times that marker's area.
     pub wrist_min_area_ratio: f64,
@@ -110,7 +113,10 @@ pub struct DetectorConfig {
     pub simple_wrist_context: f64,
     pub simple_wrist_min_area_ratio: f64,
     /// The same for three-ring markers, whose bands lie on the glove: a
-    /// colour patch in the background has no glove around it.
+    /// colour patch in the background has no glove around it. A fingertip
+    /// may count only the rays across its one band: its cap ends the finger,
+    /// and counted over all rays a quarter of the tips seen (≥ 25 px) fell
+    /// short on 640×480 renders.
     pub min_ring_glove_share: f64,
 }
 
@@ -229,6 +235,9 @@ pub struct Votes {
     pub glove: u32,
     /// Steps within twice MAXDEPTH.
     pub glove_steps: u32,
+    /// Per joint type, `glove` and `glove_steps` of the rays that voted for
+    /// it: what lies behind a tip's one band.
+    pub glove_behind: [[u32; 2]; 4],
 }
 
 /// The marker detector for one glove, with buffers reused across frames.
@@ -345,10 +354,10 @@ impl Detector {
     }
 
     /// Context rules, judged on the whole frame's candidates at once:
-    /// * a white patch is only a wrist band if a palm marker (CMC or MCP;
-    ///   any finger marker on the simple glove) lies within `wrist_context`
-    ///   of its lengths, and the band is larger than that marker: the band
-    ///   goes round the wrist, a disc is a few millimetres across;
+    /// * a white patch is only a wrist band if another marker lies within
+    ///   `wrist_context` of its lengths, and the band is larger than that
+    ///   marker: the band goes round the wrist, a disc is a few millimetres
+    ///   across;
     /// * on the simple glove, whose markers carry no code, a finger-colour
     ///   patch counts only with `min_company` other candidates within
     ///   `company_reach` of its lengths: a glove's markers come in a hand,
@@ -370,11 +379,12 @@ impl Detector {
             };
             let ok = if c.marker.joint == Some(Joint::Wrist) {
                 self.candidates.iter().any(|o| {
-                    let palm = match o.marker.joint {
-                        Some(j) => j != Joint::Wrist && j.is_palm(),
+                    let marker = match o.marker.joint {
+                        Some(j) => j != Joint::Wrist,
                         None => o.marker.finger.is_some(),
                     };
-                    palm && near(o, wrist_context * length)
+                    marker
+                        && near(o, wrist_context * length)
                         && c.area as f64 >= wrist_min_area_ratio * o.area as f64
                 })
             } else if simple {
@@ -433,14 +443,15 @@ impl Detector {
             // lie beyond).
             let (mut run, mut best): ((usize, u32), (usize, u32)) = ((0, 0), (0, 0));
             let mut counting = true;
+            let mut glove = [0u32; 2];
             for step in 0..2 * depth {
                 let Some(class) = at(t, d) else { break };
                 if class == region.class {
                     break;
                 }
-                votes.glove_steps += 1;
+                glove[1] += 1;
                 if class == DARK {
-                    votes.glove += 1;
+                    glove[0] += 1;
                     if best.1 >= 2 {
                         counting = false;
                     }
@@ -464,9 +475,14 @@ impl Detector {
                 }
                 t += 1.0;
             }
+            votes.glove += glove[0];
+            votes.glove_steps += glove[1];
             if best.1 >= self.config.min_run {
                 votes.joint_type[best.0] += 1;
                 votes.rays[best.0] |= 1 << ray;
+                let behind = &mut votes.glove_behind[best.0];
+                behind[0] += glove[0];
+                behind[1] += glove[1];
             }
         }
         votes
@@ -495,6 +511,14 @@ impl Detector {
                     .max_by_key(|(_, c)| **c)?;
                 let share = count as f64 / total.max(1) as f64;
                 let step_share = votes.joint_steps as f64 / votes.steps.max(1) as f64;
+                // A tip's cap ends the finger: only the rays across its one
+                // band need find glove beyond it.
+                let glove_share = if best == 3 {
+                    let [glove, steps] = votes.glove_behind[3];
+                    glove_share.max(glove as f64 / steps.max(1) as f64)
+                } else {
+                    glove_share
+                };
                 if total < self.config.min_votes
                     || share < self.config.min_share
                     || step_share < self.config.min_joint_step_share

@@ -258,7 +258,7 @@ fn normal_equations(
                 .copy_from(&((uv - key.targets.uv[j]) * s));
             j_pose
                 .fixed_view_mut::<2, NUM_PARAMS>(2 * j, 0)
-                .copy_from(&(proj * kin.dense_marker_jacobian(j) * s));
+                .copy_from(&(proj * problem.markers.dense_jacobian(kin, j) * s));
         }
         let mut j_shape = SMatrix::<f64, ROWS, NUM_PROPORTIONS>::zeros();
         for (i, nudged_hand) in nudged.iter().enumerate() {

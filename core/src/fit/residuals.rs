@@ -123,7 +123,7 @@ fn add_markers(
         let Some((h, g)) = normal.as_mut() else {
             continue;
         };
-        let (jx, chain) = kin.marker_jacobian(j);
+        let (jx, chain) = problem.markers.jacobian(kin, j);
         let jr: SMatrix<f64, 2, SPARSE_COLUMNS> = proj * jx * (scale * drho.sqrt());
         let r = r * drho.sqrt();
         // Straight into the blocks of JᵀJ: global×global, global×chain and

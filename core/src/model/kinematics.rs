@@ -103,21 +103,13 @@ impl Kinematics {
     /// d(point j)/d(parameters) restricted to its non-zero columns
     /// ([`SPARSE_COLUMNS`]); the last four belong to the chain returned.
     pub fn point_jacobian(&self, j: usize) -> (SMatrix<f64, 3, SPARSE_COLUMNS>, Option<usize>) {
-        self.jacobian_at(j, &self.points[j])
+        self.rigid_jacobian(j, &self.points[j])
     }
 
-    /// [`Kinematics::point_jacobian`] of marker point j. The offset from the
-    /// joint rides on the link that carries the joint, which is exact for
-    /// its part fixed in that link's frame. The part toward the camera also
-    /// turns with the view ray and, for a ring, with half the next joint's
-    /// flexion; both change it by a small angle times a few millimetres, so
-    /// it is held fixed for the step and recomputed at the next evaluation.
-    pub fn marker_jacobian(&self, j: usize) -> (SMatrix<f64, 3, SPARSE_COLUMNS>, Option<usize>) {
-        self.jacobian_at(j, &self.markers[j])
-    }
-
-    /// The sparse Jacobian of a point `x` fixed on the link that carries joint j.
-    fn jacobian_at(
+    /// The sparse Jacobian of a point `x` fixed on the link that carries
+    /// joint j (exact for a disc on the palm; see
+    /// [`MarkerModel::jacobian`](super::MarkerModel::jacobian) for the rest).
+    pub fn rigid_jacobian(
         &self,
         j: usize,
         x: &Vector3<f64>,
@@ -157,15 +149,10 @@ impl Kinematics {
     pub fn dense_point_jacobian(&self, j: usize) -> SMatrix<f64, 3, NUM_PARAMS> {
         densify(self.point_jacobian(j))
     }
-
-    /// The dense 3×26 Jacobian of marker point j (for tests and tools).
-    pub fn dense_marker_jacobian(&self, j: usize) -> SMatrix<f64, 3, NUM_PARAMS> {
-        densify(self.marker_jacobian(j))
-    }
 }
 
 /// A sparse point Jacobian spread over all 26 columns.
-fn densify(
+pub(super) fn densify(
     (sparse, chain): (SMatrix<f64, 3, SPARSE_COLUMNS>, Option<usize>),
 ) -> SMatrix<f64, 3, NUM_PARAMS> {
     let mut dense = SMatrix::<f64, 3, NUM_PARAMS>::zeros();

@@ -8,20 +8,39 @@
 //! Each offset has a part fixed in the frame of the link that carries the
 //! joint (a disc's height over the palm, a band's place along the forearm)
 //! and, for rings and caps, a part toward the camera. The fixed part rides on
-//! its link, so `axis × (point − pivot)` differentiates it exactly; the part
-//! toward the camera is recomputed at every evaluation and differentiated as
-//! if fixed on the link (see [`Kinematics::marker_jacobian`]).
+//! its link, so `axis × (point − pivot)` differentiates it; the part toward
+//! the camera turns with the view ray and the bones, and
+//! [`MarkerModel::jacobian`] differentiates that too.
+//!
+//! A finger or the palm across part of a ring moves the centroid of its
+//! paint toward the part still seen. [`MarkerModel::see_occluders`] finds,
+//! for a pose near the truth (the tracker's prediction), which part that is.
 
-use nalgebra::Vector3;
+use nalgebra::{SMatrix, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::geometry::HandGeometry;
-use super::joints::{Finger, Joint, NUM_JOINTS};
-use super::kinematics::Kinematics;
+use super::joints::{Finger, Joint, NUM_JOINTS, NUM_PARAMS};
+use super::kinematics::{Kinematics, SPARSE_COLUMNS};
+use super::occlusion;
 
 /// Share of a band's radius by which the projected-area centroid of its
 /// visible half lies toward the camera: ∫cos²φ / ∫cosφ over the facing half.
 const BAND_CENTROID_SHARE: f64 = std::f64::consts::FRAC_PI_4;
+
+/// A band seen whole: its centroid toward the camera, not sideways.
+const WHOLE_BAND: [f64; 2] = [BAND_CENTROID_SHARE, 0.0];
+
+/// Points across a band's facing half at which [`MarkerModel::see_occluders`]
+/// asks what hides it.
+const BAND_SAMPLES: usize = 9;
+
+/// Samples of a band that must be seen for its view to count. A band mostly
+/// hidden keeps its whole-band centroid: which sliver of it shows turns on
+/// finer geometry than the occluders' capsules, and a wrong guess moves its
+/// point by up to its radius (640×480 renders, seeds 911–918: applied from
+/// 1, 5, 7 and 8 of 9 samples seen, 11.6, 10.3, 9.8 and 10.9 mm).
+const MIN_BAND_SAMPLES_SEEN: usize = 7;
 
 /// Entries of a cap's centroid table over the cosine between the bone and
 /// the view ray, from −1 to 1.
@@ -128,6 +147,16 @@ pub struct MarkerModel {
     offsets: [Offset; NUM_JOINTS],
     /// The fingertip caps' centroids, per chain.
     caps: [CapTable; 5],
+    /// Per ring and band, the projected-area centroid of the part the
+    /// camera sees, as shares of its radius: toward the camera and sideways
+    /// (along `axis × toward`). [`WHOLE_BAND`] unless
+    /// [`MarkerModel::see_occluders`] found a finger or the palm across it.
+    #[serde(skip, default = "whole_bands")]
+    band_views: [[f64; 2]; NUM_JOINTS],
+}
+
+fn whole_bands() -> [[f64; 2]; NUM_JOINTS] {
+    [WHOLE_BAND; NUM_JOINTS]
 }
 
 impl Default for MarkerModel {
@@ -142,6 +171,7 @@ impl MarkerModel {
         MarkerModel {
             offsets: [Offset::None; NUM_JOINTS],
             caps: [[[0.0; 2]; CAP_TABLE]; 5],
+            band_views: whole_bands(),
         }
     }
 
@@ -181,7 +211,11 @@ impl MarkerModel {
             }
         });
         let caps = Finger::ALL.map(|f| cap_table(surface.bone_radius(f, 2) * hl, cap_length));
-        MarkerModel { offsets, caps }
+        MarkerModel {
+            offsets,
+            caps,
+            band_views: whole_bands(),
+        }
     }
 
     /// Whether every marker is on its joint.
@@ -191,47 +225,257 @@ impl MarkerModel {
 
     /// Fills `kin.markers` from `kin.points`.
     pub fn place(&self, kin: &mut Kinematics) {
-        self.place_parts(kin, true);
-    }
-
-    /// [`MarkerModel::place`], optionally without the parts toward the camera.
-    pub(crate) fn place_parts(&self, kin: &mut Kinematics, toward_camera: bool) {
         let frame = *kin.hand_axes();
         let p = kin.points;
         for (j, offset) in self.offsets.iter().enumerate() {
             let x = p[j];
-            if *offset == Offset::None {
-                kin.markers[j] = x;
-                continue;
-            }
             let to_camera = -x.try_normalize(1e-12).unwrap_or_else(Vector3::z);
-            let view = |v: f64| if toward_camera { v } else { 0.0 };
             kin.markers[j] = match *offset {
                 Offset::None => x,
                 Offset::Hand { offset } => x + frame * Vector3::from(offset),
-                Offset::Ring { radius } => {
-                    let out = (p[j + 1] - x).try_normalize(1e-12);
-                    let into = (x - p[j - 1]).try_normalize(1e-12);
-                    let axis = match (into, out) {
-                        (Some(a), Some(b)) => (a + b).try_normalize(1e-9).unwrap_or(b),
-                        (a, b) => b.or(a).unwrap_or_else(Vector3::x),
-                    };
-                    x + across(&axis, &to_camera) * view(BAND_CENTROID_SHARE * radius)
-                }
-                Offset::Wrist { along, radius } => {
-                    let axis = frame.column(0).into_owned();
-                    x + axis * along
-                        + across(&axis, &to_camera) * view(BAND_CENTROID_SHARE * radius)
+                Offset::Ring { .. } | Offset::Wrist { .. } => {
+                    let band = self.band(j, kin).unwrap_or_else(|| unreachable!());
+                    let (toward, sideways) = band.directions(&to_camera);
+                    let [t, s] = self.band_views[j];
+                    band.centre + (toward * t + sideways * s) * band.radius
                 }
                 Offset::Cap { chain } => {
                     let axis = (x - p[j - 1])
                         .try_normalize(1e-12)
                         .unwrap_or_else(Vector3::x);
-                    let [along, radial] = lookup(&self.caps[chain], axis.dot(&to_camera));
-                    x + axis * along + across(&axis, &to_camera) * view(radial)
+                    let ([along, radial], _) = lookup(&self.caps[chain], axis.dot(&to_camera));
+                    x + axis * along + across(&axis, &to_camera) * radial
                 }
             };
         }
+    }
+
+    /// d(marker j)/d(parameters) at the pose [`MarkerModel::place`] last put
+    /// in `kin`, in the sparse layout of [`Kinematics::point_jacobian`].
+    /// Exact: a ring's or cap's offset toward the camera turns with the view
+    /// ray and with the bones on either side of its joint, not only with its
+    /// link. Held fixed on the link instead, it cost the image path 1.2 mm
+    /// and a third more iterations (640×480 renders, seeds 911–918), since
+    /// the fit then could not see that a ring's centroid tells the bend at
+    /// its joint.
+    pub fn jacobian(
+        &self,
+        kin: &Kinematics,
+        j: usize,
+    ) -> (SMatrix<f64, 3, SPARSE_COLUMNS>, Option<usize>) {
+        let p = &kin.points;
+        let x = p[j];
+        let (rigid, chain) = kin.rigid_jacobian(j, &kin.markers[j]);
+        let distance = x.norm();
+        if matches!(self.offsets[j], Offset::None | Offset::Hand { .. }) || distance < 1e-9 {
+            return (rigid, chain);
+        }
+        let (dx, _) = kin.point_jacobian(j);
+        let to_camera = -x / distance;
+        let d_to_camera = |k: usize| -> Vector3<f64> {
+            let d = dx.column(k).into_owned();
+            -(d - to_camera * to_camera.dot(&d)) / distance
+        };
+        let mut jac = dx;
+        match self.offsets[j] {
+            Offset::Ring { .. } | Offset::Wrist { .. } => {
+                let Some(band) = self.band(j, kin) else {
+                    return (rigid, chain);
+                };
+                let Some(d_axis) = self.band_axis_derivative(j, kin) else {
+                    return (rigid, chain);
+                };
+                let w = to_camera - band.axis * band.axis.dot(&to_camera);
+                let norm = w.norm();
+                if norm < 1e-6 {
+                    return (rigid, chain);
+                }
+                let toward = w / norm;
+                let [t, s] = self.band_views[j];
+                let along = match self.offsets[j] {
+                    Offset::Wrist { along, .. } => along,
+                    _ => 0.0,
+                };
+                for k in 0..SPARSE_COLUMNS {
+                    let (a, da, dc) = (band.axis, d_axis[k], d_to_camera(k));
+                    let dw = dc - da * a.dot(&to_camera) - a * (da.dot(&to_camera) + a.dot(&dc));
+                    let d_toward = (dw - toward * toward.dot(&dw)) / norm;
+                    let d_sideways = da.cross(&toward) + a.cross(&d_toward);
+                    let d = da * along + (d_toward * t + d_sideways * s) * band.radius;
+                    let mut column = jac.column_mut(k);
+                    column += d;
+                }
+            }
+            Offset::Cap { chain: c } => {
+                let (dprev, _) = kin.point_jacobian(j - 1);
+                let bone = x - p[j - 1];
+                let length = bone.norm();
+                if length < 1e-12 {
+                    return (rigid, chain);
+                }
+                let a = bone / length;
+                let cos = a.dot(&to_camera);
+                let ([along, radial], [d_along, d_radial]) = lookup(&self.caps[c], cos);
+                let w = to_camera - a * cos;
+                let norm = w.norm();
+                for k in 0..SPARSE_COLUMNS {
+                    let db = dx.column(k) - dprev.column(k);
+                    let da = (db - a * a.dot(&db)) / length;
+                    let dc = d_to_camera(k);
+                    let dcos = da.dot(&to_camera) + a.dot(&dc);
+                    let mut d = da * along + a * (d_along * dcos);
+                    if norm >= 1e-6 {
+                        let toward = w / norm;
+                        let dw = dc - da * cos - a * dcos;
+                        let d_toward = (dw - toward * toward.dot(&dw)) / norm;
+                        d += d_toward * radial + toward * (d_radial * dcos);
+                    }
+                    let mut column = jac.column_mut(k);
+                    column += d;
+                }
+            }
+            Offset::None | Offset::Hand { .. } => {}
+        }
+        (jac, chain)
+    }
+
+    /// [`MarkerModel::jacobian`] over all 26 parameters.
+    pub fn dense_jacobian(&self, kin: &Kinematics, j: usize) -> SMatrix<f64, 3, NUM_PARAMS> {
+        super::kinematics::densify(self.jacobian(kin, j))
+    }
+
+    /// Per sparse column, the derivative of the axis of point `j`'s ring
+    /// (the bisector of its two bones) or band (the hand's x axis).
+    fn band_axis_derivative(
+        &self,
+        j: usize,
+        kin: &Kinematics,
+    ) -> Option<[Vector3<f64>; SPARSE_COLUMNS]> {
+        match self.offsets[j] {
+            Offset::Ring { .. } => {
+                let p = &kin.points;
+                let (d_in, d_out) = (p[j] - p[j - 1], p[j + 1] - p[j]);
+                let (n_in, n_out) = (d_in.norm(), d_out.norm());
+                if n_in < 1e-12 || n_out < 1e-12 {
+                    return None;
+                }
+                let (e_in, e_out) = (d_in / n_in, d_out / n_out);
+                let sum = e_in + e_out;
+                let n_sum = sum.norm();
+                if n_sum < 1e-9 {
+                    return None;
+                }
+                let axis = sum / n_sum;
+                let (jp, _) = kin.point_jacobian(j - 1);
+                let (jx, _) = kin.point_jacobian(j);
+                let (jn, _) = kin.point_jacobian(j + 1);
+                let perp = |e: &Vector3<f64>, d: Vector3<f64>| d - e * e.dot(&d);
+                Some(std::array::from_fn(|k| {
+                    let de_in = perp(&e_in, jx.column(k) - jp.column(k)) / n_in;
+                    let de_out = perp(&e_out, jn.column(k) - jx.column(k)) / n_out;
+                    perp(&axis, de_in + de_out) / n_sum
+                }))
+            }
+            Offset::Wrist { .. } => {
+                // The hand's axes turn with the global rotation only (columns 3–5).
+                let x_axis = kin.hand_axes().column(0).into_owned();
+                Some(std::array::from_fn(|k| match k {
+                    3..=5 => Vector3::ith(k - 3, 1.0).cross(&x_axis),
+                    _ => Vector3::zeros(),
+                }))
+            }
+            _ => None,
+        }
+    }
+
+    /// Finds which part of each ring and band the camera sees, for the hand
+    /// posed in `kin`: a finger or the palm across part of a ring moves the
+    /// centroid of its paint toward the rest: on 640×480 renders (seeds
+    /// 911–914) the rings this finds partly hidden lay 2.4 px from their
+    /// whole-band centroid on average and 0.9 px from this one. Holds until called again: the fit then treats which
+    /// part is hidden as fixed while the pose moves.
+    pub fn see_occluders(&mut self, hand: &HandGeometry, kin: &Kinematics) {
+        let mut samples = [Vector3::zeros(); BAND_SAMPLES];
+        let mut seen = [false; BAND_SAMPLES];
+        let phis: [f64; BAND_SAMPLES] = std::array::from_fn(|k| {
+            (k as f64 + 0.5) / BAND_SAMPLES as f64 * std::f64::consts::PI
+                - std::f64::consts::FRAC_PI_2
+        });
+        for j in 0..NUM_JOINTS {
+            let Some(band) = self.band(j, kin) else {
+                continue;
+            };
+            let to_camera = -kin.points[j]
+                .try_normalize(1e-12)
+                .unwrap_or_else(Vector3::z);
+            let (toward, sideways) = band.directions(&to_camera);
+            for (sample, phi) in samples.iter_mut().zip(phis) {
+                *sample = band.centre + (toward * phi.cos() + sideways * phi.sin()) * band.radius;
+            }
+            occlusion::visible_paint(hand, &kin.points, j, &samples, &mut seen);
+            // Projected area is cos φ per unit angle on a tube seen from the side.
+            let (mut area, mut t, mut s) = (0.0, 0.0, 0.0);
+            for (phi, _) in phis.iter().zip(seen).filter(|(_, seen)| *seen) {
+                area += phi.cos();
+                t += phi.cos() * phi.cos();
+                s += phi.cos() * phi.sin();
+            }
+            let shown = seen.iter().filter(|s| **s).count();
+            self.band_views[j] = if (MIN_BAND_SAMPLES_SEEN..BAND_SAMPLES).contains(&shown) {
+                [t / area, s / area]
+            } else {
+                WHOLE_BAND
+            };
+        }
+    }
+
+    /// Forgets what [`MarkerModel::see_occluders`] found: every band whole.
+    pub fn see_whole(&mut self) {
+        self.band_views = whole_bands();
+    }
+
+    /// Point `j`'s ring or band as posed in `kin`; `None` for other markers.
+    fn band(&self, j: usize, kin: &Kinematics) -> Option<Band> {
+        let p = &kin.points;
+        match self.offsets[j] {
+            Offset::Ring { radius } => {
+                let out = (p[j + 1] - p[j]).try_normalize(1e-12);
+                let into = (p[j] - p[j - 1]).try_normalize(1e-12);
+                let axis = match (into, out) {
+                    (Some(a), Some(b)) => (a + b).try_normalize(1e-9).unwrap_or(b),
+                    (a, b) => b.or(a).unwrap_or_else(Vector3::x),
+                };
+                Some(Band {
+                    centre: p[j],
+                    axis,
+                    radius,
+                })
+            }
+            Offset::Wrist { along, radius } => {
+                let axis = kin.hand_axes().column(0).into_owned();
+                Some(Band {
+                    centre: p[j] + axis * along,
+                    axis,
+                    radius,
+                })
+            }
+            _ => None,
+        }
+    }
+}
+
+/// A ring round a bone or the band round the forearm.
+struct Band {
+    centre: Vector3<f64>,
+    axis: Vector3<f64>,
+    radius: f64,
+}
+
+impl Band {
+    /// Unit vectors across the band toward the camera and sideways.
+    fn directions(&self, to_camera: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+        let toward = across(&self.axis, to_camera);
+        (toward, self.axis.cross(&toward))
     }
 }
 
@@ -242,12 +486,17 @@ fn across(axis: &Vector3<f64>, to_camera: &Vector3<f64>) -> Vector3<f64> {
         .unwrap_or_else(Vector3::zeros)
 }
 
-/// Linear interpolation in a table over the cosine `c` in [−1, 1].
-fn lookup(table: &CapTable, c: f64) -> [f64; 2] {
-    let s = (c.clamp(-1.0, 1.0) + 1.0) * 0.5 * (CAP_TABLE - 1) as f64;
+/// Linear interpolation in a table over the cosine `c` in [−1, 1], and its
+/// slope there.
+fn lookup(table: &CapTable, c: f64) -> ([f64; 2], [f64; 2]) {
+    let per_unit = 0.5 * (CAP_TABLE - 1) as f64;
+    let s = (c.clamp(-1.0, 1.0) + 1.0) * per_unit;
     let i = (s.floor() as usize).min(CAP_TABLE - 2);
     let f = s - i as f64;
-    [0, 1].map(|k| table[i][k] * (1.0 - f) + table[i + 1][k] * f)
+    (
+        [0, 1].map(|k| table[i][k] * (1.0 - f) + table[i + 1][k] * f),
+        [0, 1].map(|k| (table[i + 1][k] - table[i][k]) * per_unit),
+    )
 }
 
 /// The projected-area centroid of the visible part of a fingertip cap, from

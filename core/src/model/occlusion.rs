@@ -99,19 +99,48 @@ fn visible_from(
                 None => continue,
             },
         };
-        if marker.z <= NEAR_PLANE {
-            continue;
-        }
-        let end = marker * (1.0 - SURFACE_MARGIN / marker.norm());
-        let by_bone = bones().any(|(chain, k)| bone_hides(points, j, chain, k, &end, hand_length));
-        let by_palm = joint != Joint::ThumbCmc
-            && !on_palm
-            && palm
-                .as_ref()
-                .is_some_and(|p| p.crosses(&Vector3::zeros(), &end));
-        *seen = !by_bone && !by_palm;
+        *seen = sight_is_clear(points, palm.as_ref(), j, &marker, on_palm, hand_length);
     }
     visible
+}
+
+/// Which of `samples`, points on the paint of point `j`'s ring or band
+/// (not a palm disc), the camera sees: `seen[i]` for `samples[i]`. What
+/// [`visible_markers_among`] answers for one marker, for many points of it
+/// at the cost of one palm.
+pub fn visible_paint(
+    hand: &HandGeometry,
+    points: &[Vector3<f64>; NUM_JOINTS],
+    j: usize,
+    samples: &[Vector3<f64>],
+    seen: &mut [bool],
+) {
+    let hand_length = hand.hand_length();
+    let palm = Palm::new(hand, points, hand_length);
+    for (sample, seen) in samples.iter().zip(seen.iter_mut()) {
+        *seen = sight_is_clear(points, palm.as_ref(), j, sample, false, hand_length);
+    }
+}
+
+/// Whether nothing but point `j`'s own joint lies between the camera and
+/// `marker`, a point of `j`'s marker (`on_palm`: a disc on the palm's back).
+fn sight_is_clear(
+    points: &[Vector3<f64>; NUM_JOINTS],
+    palm: Option<&Palm>,
+    j: usize,
+    marker: &Vector3<f64>,
+    on_palm: bool,
+    hand_length: f64,
+) -> bool {
+    if marker.z <= NEAR_PLANE {
+        return false;
+    }
+    let end = marker * (1.0 - SURFACE_MARGIN / marker.norm());
+    let by_bone = bones().any(|(chain, k)| bone_hides(points, j, chain, k, &end, hand_length));
+    let by_palm = Joint::ALL[j] != Joint::ThumbCmc
+        && !on_palm
+        && palm.is_some_and(|p| p.crosses(&Vector3::zeros(), &end));
+    !by_bone && !by_palm
 }
 
 /// Whether bone `k` of `chain` lies across the sight line from the camera

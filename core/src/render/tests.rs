@@ -323,3 +323,51 @@ mod fuzz {
         }
     }
 }
+
+#[test]
+fn fingertips_and_wrist_bands_in_view_are_found_whichever_way_the_hand_faces() {
+    // This sequence turns the palm toward the camera (its discs hidden)
+    // and shows caps that end fingers against the background.
+    let glove = Glove::unique();
+    let seq = crate::synth::generate(&crate::synth::SynthConfig {
+        frames: 160,
+        seed: 4,
+        ..Default::default()
+    })
+    .unwrap();
+    let hand = seq.hand.geometry().unwrap();
+    let mut renderer = Renderer::default();
+    let mut detector = Detector::new(&glove, DetectorConfig::default()).unwrap();
+    let (mut tips, mut wrists) = ([0u32; 2], [0u32; 2]);
+    for (i, frame) in seq.frames.iter().enumerate().step_by(2) {
+        let pose = frame.truth.as_ref().unwrap().params.to_pose();
+        let config = RenderConfig::default();
+        let out = renderer
+            .render(&seq.camera, &hand, &pose, &glove, &config, i as u64)
+            .unwrap();
+        let found: Vec<Joint> = detector
+            .detect(&out.image.view())
+            .iter()
+            .filter_map(|c| c.marker.joint)
+            .collect();
+        for m in out.markers.iter().filter(|m| m.area >= 25) {
+            let count = match m.joint.segment() {
+                None => &mut wrists,
+                Some(3) => &mut tips,
+                _ => continue,
+            };
+            count[0] += 1;
+            count[1] += u32::from(found.contains(&m.joint));
+        }
+    }
+    let recall = |[seen, found]: [u32; 2]| found as f64 / seen.max(1) as f64;
+    eprintln!("tips {tips:?}, wrists {wrists:?}");
+    assert!(
+        tips[0] >= 20 && wrists[0] >= 60,
+        "tips {tips:?}, wrists {wrists:?}"
+    );
+    // Before tips were judged by the glove behind their band, and wrists by
+    // any marker near them, 25 of 75 tips and 49 of 80 wrists were found.
+    assert!(recall(tips) >= 0.7, "tips found: {tips:?}");
+    assert!(recall(wrists) >= 0.9, "wrists found: {wrists:?}");
+}

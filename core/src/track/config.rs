@@ -55,6 +55,13 @@ impl Default for DepthSmoothingConfig {
 pub struct ProportionsConfig {
     /// Learn proportions that were assumed.
     pub learn: bool,
+    /// ... from markers on the glove's surface (image detections) too. Off:
+    /// what their keyframes leave unexplained is mostly the marker model's
+    /// error, which a fit of 17 factors to 8 keyframes takes for
+    /// proportions. On 640×480 renders (seeds 911–918) learning cost 1.9 mm
+    /// with the true proportions assumed (9.8 → 11.8 mm) and gained 0.8 mm
+    /// of 17.4 with a hand 5 % off; give such a hand's measurements instead.
+    pub learn_from_images: bool,
     /// Keyframes before the first fit; each later fit waits for twice as many.
     pub first_fit_keyframes: usize,
     /// Keyframes kept at most; the last fit uses this many.
@@ -90,6 +97,7 @@ impl Default for ProportionsConfig {
     fn default() -> Self {
         ProportionsConfig {
             learn: true,
+            learn_from_images: false,
             first_fit_keyframes: 8,
             max_keyframes: 32,
             min_markers: 16,

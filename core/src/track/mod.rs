@@ -372,6 +372,16 @@ impl Tracker {
         kin.markers.map(|p| self.camera.project(&p))
     }
 
+    /// Finds which parts of the rings the fingers and palm hide at `pose`.
+    fn see_occluders(&mut self, pose: &Pose) {
+        if self.marker_model.is_on_joints() {
+            return;
+        }
+        let mut kin = Kinematics::default();
+        kin.update(&self.hand, pose);
+        self.marker_model.see_occluders(&self.hand, &kin);
+    }
+
     fn fit(&mut self, targets: &Targets, prior: Option<&Prior>, start: &Pose) -> FitResult {
         let problem = Problem {
             hand: &self.hand,
@@ -393,6 +403,7 @@ impl Tracker {
             .motion
             .as_ref()?
             .prior(&self.config.prediction, predicted, t);
+        self.see_occluders(&predicted);
         let mut refits = 0;
         if self.has_finger_candidates() {
             refits += self.resolve_fingers(&predicted, Some(&prior), false);
@@ -437,6 +448,7 @@ impl Tracker {
 
     /// No prediction: start from scratch.
     fn start(&mut self) -> Option<Outcome> {
+        self.marker_model.see_whole();
         let fingers = self.has_finger_candidates();
         if fingers {
             self.assign_by_reach();

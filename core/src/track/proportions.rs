@@ -57,6 +57,7 @@ impl Tracker {
     pub(super) fn learn_proportions(&mut self, outcome: &Outcome) {
         let config = &self.config.proportions;
         if !config.learn
+            || (!config.learn_from_images && !self.marker_model().is_on_joints())
             || self.hand.proportions == Proportions::Measured
             || self.learning.done(config)
             || outcome.targets.count() < config.min_markers

@@ -1,5 +1,5 @@
 use approx::assert_relative_eq;
-use nalgebra::{Matrix3, UnitQuaternion};
+use nalgebra::UnitQuaternion;
 use rand::{Rng, SeedableRng};
 
 use super::*;
@@ -15,30 +15,16 @@ fn posed(model: &MarkerModel, hand: &HandGeometry, pose: &Pose) -> Kinematics {
     kin
 }
 
-/// The frame of the link that carries joint j: the hand's axes for the wrist
-/// and the palm points, else its bone, the chain's flexion axis and their cross product.
-fn link_frame(kin: &Kinematics, j: usize) -> Matrix3<f64> {
-    let joint = Joint::ALL[j];
-    match (joint.finger(), joint.segment()) {
-        (Some(f), Some(s)) if s > 0 => {
-            let bone = (kin.points[j] - kin.points[j - 1]).normalize();
-            let flex = kin.chain_axis(f.index(), 1).normalize();
-            Matrix3::from_columns(&[bone, flex, bone.cross(&flex)])
-        }
-        _ => *kin.hand_axes(),
-    }
-}
-
 #[test]
-fn marker_jacobian_matches_central_differences_for_offsets_fixed_on_their_links() {
+fn marker_jacobian_matches_central_differences_with_the_offsets_toward_the_camera_turning() {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
     let camera = Camera::vga();
-    let mut worst = 0.0f64;
+    let (mut worst, mut partly_hidden) = (0.0f64, 0);
     for trial in 0..60 {
         let handedness = [Handedness::Right, Handedness::Left][trial % 2];
         let hand =
             HandGeometry::from_hand_length(rng.random_range(0.15..0.21), handedness).unwrap();
-        let model = Glove::unique().marker_model(&hand, true);
+        let mut model = Glove::unique().marker_model(&hand, true);
         let mut angles = [0.0; NUM_ANGLES];
         for (a, l) in angles.iter_mut().zip(hand.limits.iter()) {
             *a = rng.random_range(l[0]..l[1]);
@@ -52,30 +38,31 @@ fn marker_jacobian_matches_central_differences_for_offsets_fixed_on_their_links(
             ),
             angles,
         );
+        // Which part of each ring shows is held while the pose moves.
+        model.see_occluders(&hand, &posed(&model, &hand, &pose));
+        partly_hidden += model.band_views.iter().filter(|v| (*v)[1] != 0.0).count();
         let kin = posed(&model, &hand, &pose);
         for j in 0..NUM_JOINTS {
-            // The offset as this pose places it, frozen in its link's frame.
-            let local = link_frame(&kin, j).transpose() * (kin.markers[j] - kin.points[j]);
-            let at = |p: &Pose| {
-                let k = posed(&model, &hand, p);
-                k.points[j] + link_frame(&k, j) * local
-            };
-            let analytic = kin.dense_marker_jacobian(j);
-            let (_, projection) = camera.project_with_jacobian(&kin.markers[j]);
-            let analytic_px = projection * analytic;
+            let at = |p: &Pose| posed(&model, &hand, p).markers[j];
+            let analytic = model.dense_jacobian(&kin, j);
             let h = 1e-6;
             for p in 0..NUM_PARAMS {
                 let mut step = PoseDelta::zeros();
                 step[p] = h;
                 let (plus, minus) = (at(&pose.retract(&step)), at(&pose.retract(&(-step))));
                 let numeric = (plus - minus) / (2.0 * h);
-                assert_relative_eq!(analytic.column(p).into_owned(), numeric, epsilon = 1e-7);
+                assert_relative_eq!(analytic.column(p).into_owned(), numeric, epsilon = 1e-6);
+                let (_, projection) = camera.project_with_jacobian(&kin.markers[j]);
                 let numeric_px = (camera.project(&plus) - camera.project(&minus)) / (2.0 * h);
-                let err = (analytic_px.column(p) - numeric_px).norm();
+                let err = (projection * analytic.column(p) - numeric_px).norm();
                 worst = worst.max(err / (1.0 + numeric_px.norm()));
             }
         }
     }
+    assert!(
+        partly_hidden > 20,
+        "only {partly_hidden} rings partly hidden"
+    );
     assert!(worst < 1e-5, "worst relative error {worst}");
 }
 
@@ -130,12 +117,61 @@ fn the_surface_model_finds_the_rendered_marker_centres_where_the_joints_miss_the
 #[test]
 fn a_cap_seen_from_the_side_leans_toward_the_camera_and_sits_behind_the_tip() {
     let radius = 0.007;
-    let side = lookup(&cap_table(radius, 0.004), 0.0);
+    let (side, _) = lookup(&cap_table(radius, 0.004), 0.0);
     assert!(side[0] < -0.001 && side[0] > -0.004, "{side:?}");
     assert!(side[1] > 0.3 * radius && side[1] < radius, "{side:?}");
     // Seen end on, the cap is a disc round the tip: no lean.
-    let end_on = lookup(&cap_table(radius, 0.004), 1.0);
+    let (end_on, _) = lookup(&cap_table(radius, 0.004), 1.0);
     assert!(end_on[1].abs() < 1e-9 && end_on[0] < 0.0, "{end_on:?}");
     // A longer cap runs onto the tube and its centre moves back.
-    assert!(lookup(&cap_table(radius, 0.012), 0.0)[0] < side[0]);
+    assert!(lookup(&cap_table(radius, 0.012), 0.0).0[0] < side[0]);
+}
+
+#[test]
+fn a_ring_cut_by_another_part_of_the_hand_is_placed_at_the_part_still_seen() {
+    let glove = Glove::unique();
+    let seq = crate::synth::generate(&crate::synth::SynthConfig {
+        frames: 240,
+        seed: 4,
+        ..Default::default()
+    })
+    .unwrap();
+    let hand = seq.hand.geometry().unwrap();
+    let whole = glove.marker_model(&hand, true);
+    let mut seeing = whole.clone();
+    let mut renderer = Renderer::default();
+    let (mut whole_px, mut seen_px, mut cut) = (0.0, 0.0, 0);
+    for (i, frame) in seq.frames.iter().enumerate().step_by(2) {
+        let pose = frame.truth.as_ref().unwrap().params.to_pose();
+        let out = renderer
+            .render(
+                &seq.camera,
+                &hand,
+                &pose,
+                &glove,
+                &Default::default(),
+                i as u64,
+            )
+            .unwrap();
+        seeing.see_occluders(&hand, &posed(&whole, &hand, &pose));
+        let (a, b) = (posed(&whole, &hand, &pose), posed(&seeing, &hand, &pose));
+        for m in out.markers.iter().filter(|m| m.area >= 20) {
+            let j = m.joint.index();
+            let c = nalgebra::Vector2::from(m.centroid.unwrap());
+            if seeing.band_views[j] == WHOLE_BAND {
+                assert_eq!(a.markers[j], b.markers[j]);
+                continue;
+            }
+            cut += 1;
+            whole_px += (seq.camera.project(&a.markers[j]) - c).norm();
+            seen_px += (seq.camera.project(&b.markers[j]) - c).norm();
+        }
+    }
+    let (whole_px, seen_px) = (whole_px / cut as f64, seen_px / cut as f64);
+    eprintln!("{cut} rings cut: {whole_px:.2} px whole, {seen_px:.2} px seen");
+    assert!(cut >= 30, "{cut} rings cut");
+    assert!(
+        seen_px < 0.7 * whole_px,
+        "{seen_px:.2} px vs {whole_px:.2} px"
+    );
 }
