@@ -357,7 +357,7 @@ impl Detector {
     /// * a white patch is only a wrist band if another marker lies within
     ///   `wrist_context` of its lengths, and the band is larger than that
     ///   marker: the band goes round the wrist, a disc is a few millimetres
-    ///   across;
+    ///   across; of several such patches only the likeliest is kept;
     /// * on the simple glove, whose markers carry no code, a finger-colour
     ///   patch counts only with `min_company` other candidates within
     ///   `company_reach` of its lengths: a glove's markers come in a hand,
@@ -399,6 +399,20 @@ impl Detector {
                 true
             };
             keep.push(ok);
+        }
+        // A hand has one wrist: of several bands the one with the most glove
+        // around it (the others are white things near the hand; keeping
+        // only one halved the wrong labels of 1000 bench frames).
+        let best_wrist = (0..self.candidates.len())
+            .filter(|&i| keep[i] && self.candidates[i].marker.joint == Some(Joint::Wrist))
+            .max_by(|&a, &b| {
+                let score = |i: usize| self.candidates[i].marker.score.unwrap_or(0.0);
+                score(a).total_cmp(&score(b))
+            });
+        for (i, c) in self.candidates.iter().enumerate() {
+            if c.marker.joint == Some(Joint::Wrist) && Some(i) != best_wrist {
+                keep[i] = false;
+            }
         }
         let mut k = 0;
         self.candidates.retain(|_| {

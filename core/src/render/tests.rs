@@ -371,3 +371,46 @@ fn fingertips_and_wrist_bands_in_view_are_found_whichever_way_the_hand_faces() {
     assert!(recall(tips) >= 0.7, "tips found: {tips:?}");
     assert!(recall(wrists) >= 0.9, "wrists found: {wrists:?}");
 }
+
+#[test]
+fn white_things_near_the_hand_are_not_taken_for_a_second_wrist() {
+    // Bench scenes: clutter includes white and grey patches beside the hand.
+    let (camera, hand, glove) = (Camera::vga(), HandGeometry::default(), Glove::unique());
+    let mut detector = Detector::new(&glove, DetectorConfig::default()).unwrap();
+    let mut renderer = Renderer::default();
+    let (mut wrong_wrists, mut frames) = (0, 0);
+    for index in 0..300 {
+        let scene = random_scene(&hand, &camera, 3, index, 4.0 / 255.0, 0.5);
+        let out = renderer
+            .render(
+                &camera,
+                &hand,
+                &scene.pose,
+                &glove,
+                &scene.config,
+                scene.seed,
+            )
+            .unwrap();
+        let found = detector.detect(&out.image.view());
+        let wrists: Vec<_> = found
+            .iter()
+            .filter(|c| c.marker.joint == Some(Joint::Wrist))
+            .cloned()
+            .collect();
+        assert!(wrists.len() <= 1, "frame {index}: {} wrists", wrists.len());
+        let truth: Vec<_> = out
+            .markers
+            .iter()
+            .filter(|m| m.joint == Joint::Wrist)
+            .cloned()
+            .collect();
+        wrong_wrists += score_frame(&wrists, &truth, 20).wrong;
+        frames += 1;
+    }
+    // Keeping every supported white patch, these frames had 10 wrong
+    // wrists; keeping the likeliest, 3.
+    assert!(
+        wrong_wrists <= 5,
+        "{wrong_wrists} wrong wrists in {frames} frames"
+    );
+}
