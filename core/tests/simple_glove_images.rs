@@ -22,16 +22,7 @@ fn scores(config: DetectorConfig, seed: u64, frames: u64) -> (DetectionScore, De
     let (mut all, mut tips) = (DetectionScore::default(), DetectionScore::default());
     for i in 0..frames {
         let scene = random_scene(&hand, &camera, seed, i, 4.0 / 255.0, 0.5);
-        let out = renderer
-            .render(
-                &camera,
-                &hand,
-                &scene.pose,
-                &glove,
-                &scene.config,
-                scene.seed,
-            )
-            .unwrap();
+        let out = scene.render(&mut renderer, &camera, &hand, &glove).unwrap();
         let found = detector.detect(&out.image.view());
         all.add(&score_frame(found, &out.markers, MIN_VISIBLE_AREA));
         let tip_truth: Vec<_> = out

@@ -216,15 +216,8 @@ fn bench(args: &DetectArgs, glove: &Glove, config: &DetectorConfig) -> Result<()
             args.noise / 255.0,
             args.blur,
         );
-        let frame = renderer
-            .render(
-                &camera,
-                &hand,
-                &scene.pose,
-                glove,
-                &scene.config,
-                scene.seed,
-            )
+        let frame = scene
+            .render(&mut renderer, &camera, &hand, glove)
             .map_err(|e| CliError::Input(e.to_string()))?;
         rendered.push(frame);
     }

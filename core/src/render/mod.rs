@@ -858,6 +858,19 @@ pub struct Scene {
     pub seed: u64,
 }
 
+impl Scene {
+    /// Draws the scene's hand in `glove`.
+    pub fn render(
+        &self,
+        renderer: &mut Renderer,
+        camera: &Camera,
+        hand: &HandGeometry,
+        glove: &Glove,
+    ) -> Result<Rendered, RenderError> {
+        renderer.render(camera, hand, &self.pose, glove, &self.config, self.seed)
+    }
+}
+
 /// Scene `index` of a seeded set: a [`random_pose`], noise up to
 /// `max_noise` (share of full scale), blur up to `max_blur` pixels, gain
 /// 0.85–1.15, default clutter.
@@ -886,3 +899,49 @@ pub fn random_scene(
 
 #[cfg(test)]
 mod tests;
+
+/// Every `step`-th frame of a synthetic sequence (`synth` defaults, `seed`)
+/// drawn in `glove` with the default render settings: the poses tests check
+/// the detector and the marker model on.
+#[cfg(test)]
+pub(crate) struct RenderedSequence {
+    pub camera: Camera,
+    pub hand: HandGeometry,
+    pub frames: Vec<(Pose, Rendered)>,
+}
+
+#[cfg(test)]
+pub(crate) fn render_sequence(
+    glove: &Glove,
+    frames: usize,
+    seed: u64,
+    step: usize,
+) -> RenderedSequence {
+    let seq = crate::synth::generate(&crate::synth::SynthConfig {
+        frames,
+        seed,
+        ..Default::default()
+    })
+    .unwrap();
+    let hand = seq.hand.geometry().unwrap();
+    let mut renderer = Renderer::default();
+    let frames = seq
+        .frames
+        .iter()
+        .enumerate()
+        .step_by(step)
+        .map(|(i, frame)| {
+            let pose = frame.truth.as_ref().unwrap().params.to_pose();
+            let config = RenderConfig::default();
+            let out = renderer
+                .render(&seq.camera, &hand, &pose, glove, &config, i as u64)
+                .unwrap();
+            (pose, out)
+        })
+        .collect();
+    RenderedSequence {
+        camera: seq.camera,
+        hand,
+        frames,
+    }
+}

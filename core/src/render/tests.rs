@@ -70,34 +70,16 @@ fn an_open_hand_facing_the_camera_shows_every_marker_near_its_joint() {
 #[test]
 fn the_wrist_band_is_found_on_its_side_away_from_the_light_too() {
     let glove = Glove::unique();
-    let seq = crate::synth::generate(&crate::synth::SynthConfig {
-        frames: 60,
-        seed: 5,
-        ..Default::default()
-    })
-    .unwrap();
-    let hand = seq.hand.geometry().unwrap();
-    let mut renderer = Renderer::default();
+    let seq = render_sequence(&glove, 60, 5, 4);
     // Mean distance of the detected wrist from the band's true centroid.
-    let mut offset = |white_grow_min_sum: u32| {
+    let offset = |white_grow_min_sum: u32| {
         let config = DetectorConfig {
             white_grow_min_sum,
             ..DetectorConfig::default()
         };
         let mut detector = Detector::new(&glove, config).unwrap();
         let (mut sum, mut found) = (0.0, 0);
-        for (i, frame) in seq.frames.iter().enumerate().step_by(4) {
-            let pose = frame.truth.as_ref().unwrap().params.to_pose();
-            let out = renderer
-                .render(
-                    &seq.camera,
-                    &hand,
-                    &pose,
-                    &glove,
-                    &RenderConfig::default(),
-                    i as u64,
-                )
-                .unwrap();
+        for (_, out) in &seq.frames {
             let Some([x, y]) = out.marker(Joint::Wrist).and_then(|m| m.centroid) else {
                 continue;
             };
@@ -329,22 +311,10 @@ fn fingertips_and_wrist_bands_in_view_are_found_whichever_way_the_hand_faces() {
     // This sequence turns the palm toward the camera (its discs hidden)
     // and shows caps that end fingers against the background.
     let glove = Glove::unique();
-    let seq = crate::synth::generate(&crate::synth::SynthConfig {
-        frames: 160,
-        seed: 4,
-        ..Default::default()
-    })
-    .unwrap();
-    let hand = seq.hand.geometry().unwrap();
-    let mut renderer = Renderer::default();
+    let seq = render_sequence(&glove, 160, 4, 2);
     let mut detector = Detector::new(&glove, DetectorConfig::default()).unwrap();
     let (mut tips, mut wrists) = ([0u32; 2], [0u32; 2]);
-    for (i, frame) in seq.frames.iter().enumerate().step_by(2) {
-        let pose = frame.truth.as_ref().unwrap().params.to_pose();
-        let config = RenderConfig::default();
-        let out = renderer
-            .render(&seq.camera, &hand, &pose, &glove, &config, i as u64)
-            .unwrap();
+    for (_, out) in &seq.frames {
         let found: Vec<Joint> = detector
             .detect(&out.image.view())
             .iter()
@@ -381,16 +351,7 @@ fn white_things_near_the_hand_are_not_taken_for_a_second_wrist() {
     let (mut wrong_wrists, mut frames) = (0, 0);
     for index in 0..300 {
         let scene = random_scene(&hand, &camera, 3, index, 4.0 / 255.0, 0.5);
-        let out = renderer
-            .render(
-                &camera,
-                &hand,
-                &scene.pose,
-                &glove,
-                &scene.config,
-                scene.seed,
-            )
-            .unwrap();
+        let out = scene.render(&mut renderer, &camera, &hand, &glove).unwrap();
         let found = detector.detect(&out.image.view());
         let wrists: Vec<_> = found
             .iter()

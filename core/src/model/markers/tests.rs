@@ -6,7 +6,7 @@ use super::*;
 use crate::camera::Camera;
 use crate::detect::Glove;
 use crate::model::{Handedness, NUM_ANGLES, NUM_PARAMS, Pose, PoseDelta};
-use crate::render::{Renderer, random_scene};
+use crate::render::{Renderer, random_scene, render_sequence};
 
 fn posed(model: &MarkerModel, hand: &HandGeometry, pose: &Pose) -> Kinematics {
     let mut kin = Kinematics::default();
@@ -130,31 +130,14 @@ fn a_cap_seen_from_the_side_leans_toward_the_camera_and_sits_behind_the_tip() {
 #[test]
 fn a_ring_cut_by_another_part_of_the_hand_is_placed_at_the_part_still_seen() {
     let glove = Glove::unique();
-    let seq = crate::synth::generate(&crate::synth::SynthConfig {
-        frames: 240,
-        seed: 4,
-        ..Default::default()
-    })
-    .unwrap();
-    let hand = seq.hand.geometry().unwrap();
-    let whole = glove.marker_model(&hand, true);
+    let seq = render_sequence(&glove, 240, 4, 2);
+    let hand = &seq.hand;
+    let whole = glove.marker_model(hand, true);
     let mut seeing = whole.clone();
-    let mut renderer = Renderer::default();
     let (mut whole_px, mut seen_px, mut cut) = (0.0, 0.0, 0);
-    for (i, frame) in seq.frames.iter().enumerate().step_by(2) {
-        let pose = frame.truth.as_ref().unwrap().params.to_pose();
-        let out = renderer
-            .render(
-                &seq.camera,
-                &hand,
-                &pose,
-                &glove,
-                &Default::default(),
-                i as u64,
-            )
-            .unwrap();
-        seeing.see_occluders(&hand, &posed(&whole, &hand, &pose));
-        let (a, b) = (posed(&whole, &hand, &pose), posed(&seeing, &hand, &pose));
+    for (pose, out) in &seq.frames {
+        seeing.see_occluders(hand, &posed(&whole, hand, pose));
+        let (a, b) = (posed(&whole, hand, pose), posed(&seeing, hand, pose));
         for m in out.markers.iter().filter(|m| m.area >= 20) {
             let j = m.joint.index();
             let c = nalgebra::Vector2::from(m.centroid.unwrap());
