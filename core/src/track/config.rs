@@ -198,6 +198,13 @@ pub struct CorrespondenceConfig {
     /// occlusion it left real candidates out more often than it caught
     /// spurious ones.
     pub leave_out_spurious: bool,
+    /// Weight of a wrist band found in an image, times its score: its
+    /// centroid moves with the light (the band's dim side is not told from
+    /// grey) and with what the hand hides of it, 1.5–2 px on 640×480 and
+    /// 1280×720 renders where a ring's moves 0.5 px and a disc's 0.1 px.
+    /// Tuning renders (seeds 911–918 and 911–914 at 1280×720): 1 gives
+    /// 10.2 and 9.9 mm, 0.3 gives 9.9 and 9.6 mm, 0.1 gives 10.7 and 9.6 mm.
+    pub image_wrist_weight: f64,
 }
 
 impl Default for CorrespondenceConfig {
@@ -209,6 +216,7 @@ impl Default for CorrespondenceConfig {
             outlier_mm: 15.0,
             hidden_weight: 4.0,
             leave_out_spurious: false,
+            image_wrist_weight: 0.3,
         }
     }
 }

@@ -284,7 +284,12 @@ impl Tracker {
             let j = joint.index();
             let list = &mut s.candidates[j];
             let n = s.counts[j];
-            let entry = (Vector2::new(o.u, o.v), o.score);
+            let weight = if joint == Joint::Wrist && !self.marker_model.is_on_joints() {
+                o.score * self.config.correspondence.image_wrist_weight
+            } else {
+                o.score
+            };
+            let entry = (Vector2::new(o.u, o.v), weight);
             if n < MAX_CANDIDATES {
                 list[n] = entry;
                 s.counts[j] += 1;

@@ -464,3 +464,50 @@ fn a_hand_seen_by_too_few_markers_does_not_run_on_at_its_last_speed() {
         1e3 * carried
     );
 }
+
+#[test]
+fn a_wrist_band_pulled_by_the_light_moves_the_hand_less_than_its_rings_would() {
+    // Surface markers at their true places, the band's centroid 3 px off
+    // across the forearm (toward the light), over a short path.
+    let (camera, hand) = (Camera::vga(), HandGeometry::default());
+    let model = crate::detect::Glove::unique().marker_model(&hand, true);
+    let error = |image_wrist_weight: f64| {
+        let mut config = TrackerConfig::default();
+        config.correspondence.image_wrist_weight = image_wrist_weight;
+        let mut tracker = Tracker::new(camera.clone(), hand.clone(), config);
+        tracker.set_marker_model(model.clone());
+        let mut total = 0.0;
+        for i in 0..30 {
+            let pose = path(i, 30.0);
+            let mut kin = Kinematics::default();
+            kin.update(&hand, &pose);
+            model.place(&mut kin);
+            let observations: Vec<Observation> = (0..NUM_JOINTS)
+                .map(|j| {
+                    let uv = camera.project(&kin.markers[j]);
+                    let shift = if j == 0 { 3.0 } else { 0.0 };
+                    Observation {
+                        label: Label::Joint(Joint::ALL[j]),
+                        u: uv.x + shift,
+                        v: uv.y,
+                        score: 1.0,
+                    }
+                })
+                .collect();
+            let d = tracker.track(i as f64 / 30.0, &observations);
+            total += mpjpe(&d, &hand, &pose);
+        }
+        total / 30.0
+    };
+    let (full, weighed) = (
+        error(1.0),
+        error(TrackerConfig::default().correspondence.image_wrist_weight),
+    );
+    // Measured: 1.16 mm weighed, 1.72 mm at full weight.
+    assert!(
+        weighed < 0.8 * full,
+        "{:.2} mm weighed, {:.2} mm at full weight",
+        1e3 * weighed,
+        1e3 * full
+    );
+}
