@@ -254,8 +254,8 @@ impl MarkerModel {
     /// in `kin`, in the sparse layout of [`Kinematics::point_jacobian`].
     /// Exact: a ring's or cap's offset toward the camera turns with the view
     /// ray and with the bones on either side of its joint, not only with its
-    /// link. Held fixed on the link instead, it cost the image path 1.2 mm
-    /// and a third more iterations (640×480 renders, seeds 911–918), since
+    /// link. Held fixed on the link instead, it cost the image path 1.1 mm
+    /// and a fifth more iterations (640×480 renders, seeds 911–918), since
     /// the fit then could not see that a ring's centroid tells the bend at
     /// its joint.
     pub fn jacobian(
@@ -263,14 +263,30 @@ impl MarkerModel {
         kin: &Kinematics,
         j: usize,
     ) -> (SMatrix<f64, 3, SPARSE_COLUMNS>, Option<usize>) {
+        self.turning_jacobian(kin, j)
+            .unwrap_or_else(|| kin.rigid_jacobian(j, &kin.markers[j]))
+    }
+
+    /// [`MarkerModel::jacobian`] over all 26 parameters.
+    pub fn dense_jacobian(&self, kin: &Kinematics, j: usize) -> SMatrix<f64, 3, NUM_PARAMS> {
+        super::kinematics::densify(self.jacobian(kin, j))
+    }
+
+    /// [`MarkerModel::jacobian`] of a ring, band or cap; `None` for an offset
+    /// fixed on its link (a disc) and where the geometry degenerates (a bone
+    /// along the view ray), for which the rigid Jacobian serves.
+    fn turning_jacobian(
+        &self,
+        kin: &Kinematics,
+        j: usize,
+    ) -> Option<(SMatrix<f64, 3, SPARSE_COLUMNS>, Option<usize>)> {
         let p = &kin.points;
         let x = p[j];
-        let (rigid, chain) = kin.rigid_jacobian(j, &kin.markers[j]);
         let distance = x.norm();
-        if matches!(self.offsets[j], Offset::None | Offset::Hand { .. }) || distance < 1e-9 {
-            return (rigid, chain);
+        if distance < 1e-9 {
+            return None;
         }
-        let (dx, _) = kin.point_jacobian(j);
+        let (dx, chain) = kin.point_jacobian(j);
         let to_camera = -x / distance;
         let d_to_camera = |k: usize| -> Vector3<f64> {
             let d = dx.column(k).into_owned();
@@ -278,29 +294,20 @@ impl MarkerModel {
         };
         let mut jac = dx;
         match self.offsets[j] {
+            Offset::None | Offset::Hand { .. } => return None,
             Offset::Ring { .. } | Offset::Wrist { .. } => {
-                let Some(band) = self.band(j, kin) else {
-                    return (rigid, chain);
-                };
-                let Some(d_axis) = self.band_axis_derivative(j, kin) else {
-                    return (rigid, chain);
-                };
-                let w = to_camera - band.axis * band.axis.dot(&to_camera);
-                let norm = w.norm();
-                if norm < 1e-6 {
-                    return (rigid, chain);
-                }
-                let toward = w / norm;
+                let band = self.band(j, kin)?;
+                let d_axis = self.band_axis_derivative(j, kin, &dx)?;
+                let across = Across::new(&band.axis, &to_camera)?;
                 let [t, s] = self.band_views[j];
                 let along = match self.offsets[j] {
                     Offset::Wrist { along, .. } => along,
                     _ => 0.0,
                 };
                 for k in 0..SPARSE_COLUMNS {
-                    let (a, da, dc) = (band.axis, d_axis[k], d_to_camera(k));
-                    let dw = dc - da * a.dot(&to_camera) - a * (da.dot(&to_camera) + a.dot(&dc));
-                    let d_toward = (dw - toward * toward.dot(&dw)) / norm;
-                    let d_sideways = da.cross(&toward) + a.cross(&d_toward);
+                    let (a, da) = (band.axis, d_axis[k]);
+                    let d_toward = across.derivative(&a, &da, &to_camera, &d_to_camera(k));
+                    let d_sideways = da.cross(&across.toward) + a.cross(&d_toward);
                     let d = da * along + (d_toward * t + d_sideways * s) * band.radius;
                     let mut column = jac.column_mut(k);
                     column += d;
@@ -311,45 +318,39 @@ impl MarkerModel {
                 let bone = x - p[j - 1];
                 let length = bone.norm();
                 if length < 1e-12 {
-                    return (rigid, chain);
+                    return None;
                 }
                 let a = bone / length;
                 let cos = a.dot(&to_camera);
                 let ([along, radial], [d_along, d_radial]) = lookup(&self.caps[c], cos);
-                let w = to_camera - a * cos;
-                let norm = w.norm();
+                // Seen end on, the cap has no part across the bone (`across` is zero).
+                let across = Across::new(&a, &to_camera);
                 for k in 0..SPARSE_COLUMNS {
                     let db = dx.column(k) - dprev.column(k);
                     let da = (db - a * a.dot(&db)) / length;
                     let dc = d_to_camera(k);
                     let dcos = da.dot(&to_camera) + a.dot(&dc);
                     let mut d = da * along + a * (d_along * dcos);
-                    if norm >= 1e-6 {
-                        let toward = w / norm;
-                        let dw = dc - da * cos - a * dcos;
-                        let d_toward = (dw - toward * toward.dot(&dw)) / norm;
-                        d += d_toward * radial + toward * (d_radial * dcos);
+                    if let Some(across) = &across {
+                        let d_toward = across.derivative(&a, &da, &to_camera, &dc);
+                        d += d_toward * radial + across.toward * (d_radial * dcos);
                     }
                     let mut column = jac.column_mut(k);
                     column += d;
                 }
             }
-            Offset::None | Offset::Hand { .. } => {}
         }
-        (jac, chain)
-    }
-
-    /// [`MarkerModel::jacobian`] over all 26 parameters.
-    pub fn dense_jacobian(&self, kin: &Kinematics, j: usize) -> SMatrix<f64, 3, NUM_PARAMS> {
-        super::kinematics::densify(self.jacobian(kin, j))
+        Some((jac, chain))
     }
 
     /// Per sparse column, the derivative of the axis of point `j`'s ring
-    /// (the bisector of its two bones) or band (the hand's x axis).
+    /// (the bisector of its two bones) or band (the hand's x axis); `dx` is
+    /// the point's own Jacobian.
     fn band_axis_derivative(
         &self,
         j: usize,
         kin: &Kinematics,
+        dx: &SMatrix<f64, 3, SPARSE_COLUMNS>,
     ) -> Option<[Vector3<f64>; SPARSE_COLUMNS]> {
         match self.offsets[j] {
             Offset::Ring { .. } => {
@@ -367,12 +368,11 @@ impl MarkerModel {
                 }
                 let axis = sum / n_sum;
                 let (jp, _) = kin.point_jacobian(j - 1);
-                let (jx, _) = kin.point_jacobian(j);
                 let (jn, _) = kin.point_jacobian(j + 1);
                 let perp = |e: &Vector3<f64>, d: Vector3<f64>| d - e * e.dot(&d);
                 Some(std::array::from_fn(|k| {
-                    let de_in = perp(&e_in, jx.column(k) - jp.column(k)) / n_in;
-                    let de_out = perp(&e_out, jn.column(k) - jx.column(k)) / n_out;
+                    let de_in = perp(&e_in, dx.column(k) - jp.column(k)) / n_in;
+                    let de_out = perp(&e_out, jn.column(k) - dx.column(k)) / n_out;
                     perp(&axis, de_in + de_out) / n_sum
                 }))
             }
@@ -390,13 +390,13 @@ impl MarkerModel {
 
     /// Finds which part of each ring and band the camera sees, for the hand
     /// posed in `kin`: a finger or the palm across part of a ring moves the
-    /// centroid of its paint toward the rest: on 640×480 renders (seeds
+    /// centroid of its paint toward the rest. On 640×480 renders (seeds
     /// 911–914) the rings this finds partly hidden lay 2.4 px from their
-    /// whole-band centroid on average and 0.9 px from this one. Holds until called again: the fit then treats which
-    /// part is hidden as fixed while the pose moves.
+    /// whole-band centroid on average and 0.9 px from this one. Holds until
+    /// called again: the fit then treats which part is hidden as fixed while
+    /// the pose moves.
     pub fn see_occluders(&mut self, hand: &HandGeometry, kin: &Kinematics) {
-        let mut samples = [Vector3::zeros(); BAND_SAMPLES];
-        let mut seen = [false; BAND_SAMPLES];
+        let occluders = occlusion::Occluders::new(hand, &kin.points);
         let phis: [f64; BAND_SAMPLES] = std::array::from_fn(|k| {
             (k as f64 + 0.5) / BAND_SAMPLES as f64 * std::f64::consts::PI
                 - std::f64::consts::FRAC_PI_2
@@ -409,18 +409,18 @@ impl MarkerModel {
                 .try_normalize(1e-12)
                 .unwrap_or_else(Vector3::z);
             let (toward, sideways) = band.directions(&to_camera);
-            for (sample, phi) in samples.iter_mut().zip(phis) {
-                *sample = band.centre + (toward * phi.cos() + sideways * phi.sin()) * band.radius;
-            }
-            occlusion::visible_paint(hand, &kin.points, j, &samples, &mut seen);
             // Projected area is cos φ per unit angle on a tube seen from the side.
-            let (mut area, mut t, mut s) = (0.0, 0.0, 0.0);
-            for (phi, _) in phis.iter().zip(seen).filter(|(_, seen)| *seen) {
-                area += phi.cos();
-                t += phi.cos() * phi.cos();
-                s += phi.cos() * phi.sin();
+            let (mut shown, mut area, mut t, mut s) = (0, 0.0, 0.0, 0.0);
+            for phi in phis {
+                let sample =
+                    band.centre + (toward * phi.cos() + sideways * phi.sin()) * band.radius;
+                if occluders.sees_paint(j, &sample) {
+                    shown += 1;
+                    area += phi.cos();
+                    t += phi.cos() * phi.cos();
+                    s += phi.cos() * phi.sin();
+                }
             }
-            let shown = seen.iter().filter(|s| **s).count();
             self.band_views[j] = if (MIN_BAND_SAMPLES_SEEN..BAND_SAMPLES).contains(&shown) {
                 [t / area, s / area]
             } else {
@@ -479,11 +479,41 @@ impl Band {
     }
 }
 
+/// [`across`] with what its derivative needs: the unit vector toward the
+/// camera perpendicular to an axis, and the length it was normalised from.
+struct Across {
+    toward: Vector3<f64>,
+    norm: f64,
+}
+
+impl Across {
+    /// `None` where the axis points along the view ray.
+    fn new(axis: &Vector3<f64>, to_camera: &Vector3<f64>) -> Option<Across> {
+        let w = to_camera - axis * axis.dot(to_camera);
+        let norm = w.norm();
+        (norm > 1e-6).then(|| Across {
+            toward: w / norm,
+            norm,
+        })
+    }
+
+    /// The change of `toward` when the axis `a` changes by `da` and the view
+    /// ray `c` by `dc`.
+    fn derivative(
+        &self,
+        a: &Vector3<f64>,
+        da: &Vector3<f64>,
+        c: &Vector3<f64>,
+        dc: &Vector3<f64>,
+    ) -> Vector3<f64> {
+        let dw = dc - da * a.dot(c) - a * (da.dot(c) + a.dot(dc));
+        (dw - self.toward * self.toward.dot(&dw)) / self.norm
+    }
+}
+
 /// Unit vector toward `to_camera` perpendicular to `axis` (zero when they are parallel).
 fn across(axis: &Vector3<f64>, to_camera: &Vector3<f64>) -> Vector3<f64> {
-    (to_camera - axis * axis.dot(to_camera))
-        .try_normalize(1e-6)
-        .unwrap_or_else(Vector3::zeros)
+    Across::new(axis, to_camera).map_or_else(Vector3::zeros, |a| a.toward)
 }
 
 /// Linear interpolation in a table over the cosine `c` in [−1, 1], and its

@@ -80,8 +80,8 @@ fn visible_from(
     markers: Option<&[Vector3<f64>; NUM_JOINTS]>,
     asked: &[bool; NUM_JOINTS],
 ) -> [bool; NUM_JOINTS] {
-    let hand_length = hand.hand_length();
-    let palm = Palm::new(hand, points, hand_length);
+    let occluders = Occluders::new(hand, points);
+    let (palm, hand_length) = (&occluders.palm, occluders.hand_length);
     let mut visible = [false; NUM_JOINTS];
     for (j, seen) in visible.iter_mut().enumerate().filter(|(j, _)| asked[*j]) {
         let joint = Joint::ALL[j];
@@ -99,48 +99,54 @@ fn visible_from(
                 None => continue,
             },
         };
-        *seen = sight_is_clear(points, palm.as_ref(), j, &marker, on_palm, hand_length);
+        *seen = occluders.sight_is_clear(j, &marker, on_palm);
     }
     visible
 }
 
-/// Which of `samples`, points on the paint of point `j`'s ring or band
-/// (not a palm disc), the camera sees: `seen[i]` for `samples[i]`. What
-/// [`visible_markers_among`] answers for one marker, for many points of it
-/// at the cost of one palm.
-pub fn visible_paint(
-    hand: &HandGeometry,
-    points: &[Vector3<f64>; NUM_JOINTS],
-    j: usize,
-    samples: &[Vector3<f64>],
-    seen: &mut [bool],
-) {
-    let hand_length = hand.hand_length();
-    let palm = Palm::new(hand, points, hand_length);
-    for (sample, seen) in samples.iter().zip(seen.iter_mut()) {
-        *seen = sight_is_clear(points, palm.as_ref(), j, sample, false, hand_length);
-    }
+/// The solids of one posed hand that can hide its markers: its bones and
+/// its palm slab, built once for all the points asked about.
+pub struct Occluders<'a> {
+    points: &'a [Vector3<f64>; NUM_JOINTS],
+    palm: Option<Palm>,
+    hand_length: f64,
 }
 
-/// Whether nothing but point `j`'s own joint lies between the camera and
-/// `marker`, a point of `j`'s marker (`on_palm`: a disc on the palm's back).
-fn sight_is_clear(
-    points: &[Vector3<f64>; NUM_JOINTS],
-    palm: Option<&Palm>,
-    j: usize,
-    marker: &Vector3<f64>,
-    on_palm: bool,
-    hand_length: f64,
-) -> bool {
-    if marker.z <= NEAR_PLANE {
-        return false;
+impl<'a> Occluders<'a> {
+    /// The occluders of `hand` posed at `points` (camera frame, metres).
+    pub fn new(hand: &HandGeometry, points: &'a [Vector3<f64>; NUM_JOINTS]) -> Occluders<'a> {
+        let hand_length = hand.hand_length();
+        Occluders {
+            points,
+            palm: Palm::new(hand, points, hand_length),
+            hand_length,
+        }
     }
-    let end = marker * (1.0 - SURFACE_MARGIN / marker.norm());
-    let by_bone = bones().any(|(chain, k)| bone_hides(points, j, chain, k, &end, hand_length));
-    let by_palm = Joint::ALL[j] != Joint::ThumbCmc
-        && !on_palm
-        && palm.is_some_and(|p| p.crosses(&Vector3::zeros(), &end));
-    !by_bone && !by_palm
+
+    /// Whether the camera sees `p`, a point on the paint of point `j`'s ring
+    /// or band (not a palm disc): what [`visible_markers_among`] answers for
+    /// a marker's own point, for any point of its paint.
+    pub fn sees_paint(&self, j: usize, p: &Vector3<f64>) -> bool {
+        self.sight_is_clear(j, p, false)
+    }
+
+    /// Whether nothing but point `j`'s own joint lies between the camera and
+    /// `marker`, a point of `j`'s marker (`on_palm`: a disc on the palm's back).
+    fn sight_is_clear(&self, j: usize, marker: &Vector3<f64>, on_palm: bool) -> bool {
+        if marker.z <= NEAR_PLANE {
+            return false;
+        }
+        let end = marker * (1.0 - SURFACE_MARGIN / marker.norm());
+        let by_bone =
+            bones().any(|(chain, k)| bone_hides(self.points, j, chain, k, &end, self.hand_length));
+        let by_palm = Joint::ALL[j] != Joint::ThumbCmc
+            && !on_palm
+            && self
+                .palm
+                .as_ref()
+                .is_some_and(|p| p.crosses(&Vector3::zeros(), &end));
+        !by_bone && !by_palm
+    }
 }
 
 /// Whether bone `k` of `chain` lies across the sight line from the camera
