@@ -59,13 +59,15 @@ pub struct Stabilisers {
     /// [`Self::hidden_curl_target`]. Its rings go all round it, so a finger
     /// that shows none of them is most likely curled behind the hand; with
     /// only its past to go by it would hold whatever shape it was last seen
-    /// in. Against the motion term (σ 0.15 rad) a weight of 3 lets a hidden
-    /// finger settle into the curl over about ten frames. Off by default:
-    /// on rendered frames (seeds 911–914) a weight of 3 lowered the mean
-    /// angle error (10.7° → 8.7°) but not MPJPE, which hidden fingers'
-    /// MCP flexion governs (weights 0.5 to 6 moved it by −0.7 to +1.3 mm).
+    /// in. On rendered frames (seeds 911–918, 640×480) a weight of 5 took
+    /// MPJPE from 9.9 to 8.6 mm and the hidden fingers' PIP error from 22°
+    /// to 11°; 2 and 12 did less. Fingers whose markers name only the finger
+    /// are exempt while the frame shows any of them
+    /// ([`crate::fit::Targets::not_hidden`]): there the correspondence, not
+    /// the frame, leaves their points empty.
     pub hidden_curl: f64,
-    /// MCP, PIP and DIP flexion (radians) a hidden finger curls toward.
+    /// MCP, PIP and DIP flexion (radians) a hidden finger curls toward: a
+    /// loose fist, its DIP at about ⅔ of its PIP.
     pub hidden_curl_target: [f64; 3],
 }
 
@@ -77,8 +79,8 @@ impl Default for Stabilisers {
             mcp_pip: 0.0,
             pip_alike: 0.0,
             dip_two_thirds_pip: 0.5,
-            hidden_curl: 0.0,
-            hidden_curl_target: [75f64.to_radians(), 90f64.to_radians(), 55f64.to_radians()],
+            hidden_curl: 5.0,
+            hidden_curl_target: [85f64.to_radians(), 100f64.to_radians(), 65f64.to_radians()],
         }
     }
 }

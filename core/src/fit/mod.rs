@@ -35,6 +35,11 @@ pub struct Targets {
     pub uv: [Vector2<f64>; NUM_JOINTS],
     /// Weight per joint (0 = no marker); scales the squared residual.
     pub weight: [f64; NUM_JOINTS],
+    /// Fingers not to be taken for hidden when no target lies beyond their
+    /// MCP (see [`Stabilisers::hidden_curl`]): the frame shows markers
+    /// that name only the finger, or the glove marks nothing there.
+    #[serde(default)]
+    pub not_hidden: [bool; 5],
 }
 
 impl Default for Targets {
@@ -42,6 +47,7 @@ impl Default for Targets {
         Targets {
             uv: [Vector2::zeros(); NUM_JOINTS],
             weight: [0.0; NUM_JOINTS],
+            not_hidden: [false; 5],
         }
     }
 }

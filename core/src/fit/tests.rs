@@ -226,11 +226,15 @@ fn hidden_joints_follow_the_prior() {
         prior: Some(&prior),
         active: &ALL_ACTIVE,
     };
-    let fit = Fitter::default().fit(
-        &FitConfig::default(),
-        &problem,
-        &perturb(&mut rng, &truth, 0.3),
-    );
+    // Without the pull of a hidden finger into a curl (tested below).
+    let config = FitConfig {
+        stabilisers: Stabilisers {
+            hidden_curl: 0.0,
+            ..Stabilisers::default()
+        },
+        ..FitConfig::default()
+    };
+    let fit = Fitter::default().fit(&config, &problem, &perturb(&mut rng, &truth, 0.3));
     for k in 1..4 {
         assert!(
             (fit.pose.angles[16 + k] - truth.angles[16 + k]).abs() < 0.05,
@@ -239,8 +243,9 @@ fn hidden_joints_follow_the_prior() {
     }
 }
 
-#[test]
-fn a_hidden_finger_settles_into_a_curl_and_a_seen_one_does_not() {
+/// A random pose whose little finger shows nothing beyond its MCP, and a
+/// motion term that remembers that finger open and holds it loosely.
+fn little_finger_hidden_and_remembered_open() -> (HandGeometry, Camera, Pose, Targets, Prior) {
     let camera = Camera::vga();
     let hand = HandGeometry::default();
     let mut rng = ChaCha8Rng::seed_from_u64(10);
@@ -249,7 +254,6 @@ fn a_hidden_finger_settles_into_a_curl_and_a_seen_one_does_not() {
     for j in 18..21 {
         targets.clear(j);
     }
-    // The motion term remembers the little finger open, and holds it loosely.
     let mut prior = Prior {
         pose: truth,
         sigma: [0.05; NUM_PARAMS],
@@ -258,6 +262,24 @@ fn a_hidden_finger_settles_into_a_curl_and_a_seen_one_does_not() {
         prior.pose.angles[16 + k] = 0.0;
         prior.sigma[ANGLES + 16 + k] = 0.5;
     }
+    (hand, camera, truth, targets, prior)
+}
+
+/// Fits `targets` from `start` with the hidden-finger pull at `hidden_curl`.
+fn fit_with_curl(hidden_curl: f64, problem: &Problem, start: &Pose) -> FitResult {
+    let config = FitConfig {
+        stabilisers: Stabilisers {
+            hidden_curl,
+            ..Stabilisers::default()
+        },
+        ..FitConfig::default()
+    };
+    Fitter::default().fit(&config, problem, start)
+}
+
+#[test]
+fn a_hidden_finger_settles_into_a_curl_and_a_seen_one_does_not() {
+    let (hand, camera, truth, targets, prior) = little_finger_hidden_and_remembered_open();
     let problem = Problem {
         hand: &hand,
         markers: &MarkerModel::on_joints(),
@@ -266,17 +288,8 @@ fn a_hidden_finger_settles_into_a_curl_and_a_seen_one_does_not() {
         prior: Some(&prior),
         active: &ALL_ACTIVE,
     };
-    let fit = |hidden_curl: f64| {
-        let config = FitConfig {
-            stabilisers: Stabilisers {
-                hidden_curl,
-                ..Stabilisers::default()
-            },
-            ..FitConfig::default()
-        };
-        Fitter::default().fit(&config, &problem, &truth).pose
-    };
-    let (alone, curling) = (fit(0.0), fit(3.0));
+    let alone = fit_with_curl(0.0, &problem, &truth).pose;
+    let curling = fit_with_curl(3.0, &problem, &truth).pose;
     let target = Stabilisers::default().hidden_curl_target;
     assert!(
         alone.angles[18].abs() < 0.05 && curling.angles[18] > 0.5 * target[1],
@@ -294,6 +307,40 @@ fn a_hidden_finger_settles_into_a_curl_and_a_seen_one_does_not() {
             alone.angles[k]
         );
     }
+}
+
+#[test]
+fn a_finger_the_frame_shows_or_the_fit_holds_still_is_not_pulled_into_a_curl() {
+    let (hand, camera, truth, mut targets, prior) = little_finger_hidden_and_remembered_open();
+    // Markers that name only the little finger are in the frame, though
+    // none is a target of this fit.
+    targets.not_hidden[4] = true;
+    let mut problem = Problem {
+        hand: &hand,
+        markers: &MarkerModel::on_joints(),
+        camera: &camera,
+        targets: &targets,
+        prior: Some(&prior),
+        active: &ALL_ACTIVE,
+    };
+    let shown = fit_with_curl(3.0, &problem, &truth).pose;
+    assert!(
+        shown.angles[18].abs() < 0.05,
+        "little PIP {}",
+        shown.angles[18]
+    );
+    // A rigid fit holds the fingers: the pull would only add a constant.
+    let mut hidden = targets;
+    hidden.not_hidden[4] = false;
+    problem.targets = &hidden;
+    problem.active = &RIGID;
+    let start = perturb(&mut ChaCha8Rng::seed_from_u64(11), &truth, 0.5);
+    let (without, with) = (
+        fit_with_curl(0.0, &problem, &start),
+        fit_with_curl(3.0, &problem, &start),
+    );
+    assert_eq!(with.cost, without.cost);
+    assert_eq!(with.iterations, without.iterations);
 }
 
 #[test]

@@ -307,6 +307,11 @@ impl Tracker {
     fn choose(&self, projected: Option<&[Vector2<f64>; NUM_JOINTS]>) -> Targets {
         let s = &self.scratch;
         let mut targets = Targets::default();
+        for finger in Finger::ALL {
+            let f = finger.index();
+            let unmarked = finger.joints()[1..].iter().all(|j| !self.marked[j.index()]);
+            targets.not_hidden[f] = unmarked || !s.fingers[f].is_empty();
+        }
         for j in 0..NUM_JOINTS {
             let list = &s.candidates[j][..s.counts[j]];
             let best = match projected {

@@ -435,13 +435,16 @@ fn a_hand_seen_by_too_few_markers_does_not_run_on_at_its_last_speed() {
         Joint::IndexDip,
     ];
     let depth_error = |uncertain_velocity_keep: f64| {
-        let config = TrackerConfig {
+        let mut config = TrackerConfig {
             prediction: PredictionConfig {
                 uncertain_velocity_keep,
                 ..PredictionConfig::default()
             },
             ..TrackerConfig::default()
         };
+        // The hidden fingers stay open here: curled, they would move the
+        // depth that four markers give, whatever the speed.
+        config.fit.stabilisers.hidden_curl = 0.0;
         let mut tracker = Tracker::new(camera.clone(), hand.clone(), config);
         let mut rng = ChaCha8Rng::seed_from_u64(4);
         let mut d = None;
