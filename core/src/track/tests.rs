@@ -514,3 +514,61 @@ fn a_wrist_band_pulled_by_the_light_moves_the_hand_less_than_its_rings_would() {
         1e3 * full
     );
 }
+
+/// Mean error of the points the tracker had no marker for, tracking every
+/// frame's detections with `config`, metres.
+fn hidden_point_error(
+    seq: &crate::render::RenderedSequence,
+    detections: &[Vec<Observation>],
+    config: TrackerConfig,
+) -> f64 {
+    let glove = crate::detect::Glove::unique();
+    let mut tracker = Tracker::new(seq.camera.clone(), seq.hand.clone(), config);
+    tracker.set_marker_model(glove.marker_model(&seq.hand, true));
+    let (mut sum, mut count) = (0.0, 0);
+    for (i, ((pose, _), seen)) in seq.frames.iter().zip(detections).enumerate() {
+        let d = tracker.track(i as f64 / 30.0, seen);
+        let want = forward_kinematics(&seq.hand, pose);
+        for j in Joint::ALL.into_iter().filter(|j| !d.used.contains(j)) {
+            sum += (Vector3::from(d.joints[j.index()]) - want[j.index()]).norm();
+            count += 1;
+        }
+    }
+    sum / count.max(1) as f64
+}
+
+#[test]
+fn fingers_a_render_hides_are_found_curled_rather_than_as_last_seen() {
+    let glove = crate::detect::Glove::unique();
+    let mut detector =
+        crate::detect::Detector::new(&glove, crate::detect::DetectorConfig::default()).unwrap();
+    let (mut curled, mut held) = (0.0, 0.0);
+    for seed in 1..=4 {
+        let seq = crate::render::render_sequence(&glove, 150, seed, 1);
+        let detections: Vec<Vec<Observation>> = seq
+            .frames
+            .iter()
+            .map(|(_, out)| {
+                detector
+                    .detect(&out.image.view())
+                    .iter()
+                    .map(|c| c.marker.observation())
+                    .collect()
+            })
+            .collect();
+        let error = |hidden_curl: f64| {
+            let mut config = TrackerConfig::default();
+            config.fit.stabilisers.hidden_curl = hidden_curl;
+            hidden_point_error(&seq, &detections, config)
+        };
+        curled += error(TrackerConfig::default().fit.stabilisers.hidden_curl) / 4.0;
+        held += error(0.0) / 4.0;
+    }
+    // Measured: 16.1 mm curled, 22.3 mm held as last seen.
+    assert!(
+        curled < 0.85 * held,
+        "points without a marker {:.1} mm off curled, {:.1} mm held",
+        1e3 * curled,
+        1e3 * held
+    );
+}
