@@ -56,19 +56,26 @@ pub struct Stabilisers {
     /// DIP flexion close to ⅔ of PIP flexion (the common anatomical coupling).
     pub dip_two_thirds_pip: f64,
     /// Pull of a finger that has no marker beyond its MCP toward
-    /// [`Self::hidden_curl_target`]. Its rings go all round it, so a finger
-    /// that shows none of them is most likely curled behind the hand; with
-    /// only its past to go by it would hold whatever shape it was last seen
-    /// in. On rendered frames (seeds 911–918, 640×480) a weight of 5 took
-    /// MPJPE from 9.9 to 8.6 mm and the hidden fingers' PIP error from 22°
-    /// to 11°; 2 and 12 did less. Fingers whose markers name only the finger
-    /// are exempt while the frame shows any of them
+    /// [`Self::hidden_curl_target`], and of a thumb with none beyond its CMC
+    /// toward [`Self::hidden_thumb_target`]. Its rings go all round a
+    /// finger, so one that shows none of them is most likely curled behind
+    /// the hand; with only its past to go by it would hold whatever shape it
+    /// was last seen in. On rendered frames (seeds 911–918, 640×480) a
+    /// weight of 5 on the fingers took MPJPE from 9.9 to 8.6 mm and the
+    /// hidden fingers' PIP error from 22° to 11° (2 and 12 did less); the
+    /// thumb's pull then took it to 8.0 mm (1280×720, seeds 911–914: 9.6 →
+    /// 8.9 → 8.4 mm). Fingers whose markers name only the finger are exempt
+    /// while the frame shows any of them
     /// ([`crate::fit::Targets::not_hidden`]): there the correspondence, not
     /// the frame, leaves their points empty.
     pub hidden_curl: f64,
     /// MCP, PIP and DIP flexion (radians) a hidden finger curls toward: a
     /// loose fist, its DIP at about ⅔ of its PIP.
     pub hidden_curl_target: [f64; 3],
+    /// CMC flexion, MCP and IP flexion (radians) a hidden thumb folds
+    /// toward: over the fingers, as in a fist. Its CMC abduction is left
+    /// to the motion term.
+    pub hidden_thumb_target: [f64; 3],
 }
 
 impl Default for Stabilisers {
@@ -81,6 +88,7 @@ impl Default for Stabilisers {
             dip_two_thirds_pip: 0.5,
             hidden_curl: 5.0,
             hidden_curl_target: [85f64.to_radians(), 100f64.to_radians(), 65f64.to_radians()],
+            hidden_thumb_target: [0.0, 50f64.to_radians(), 55f64.to_radians()],
         }
     }
 }

@@ -190,7 +190,8 @@ fn add_coupling(config: &FitConfig, pose: &Pose, acc: &mut Accumulator) {
 fn add_stabilisers(config: &FitConfig, problem: &Problem, pose: &Pose, acc: &mut Accumulator) {
     let s = &config.stabilisers;
     let a = |f: usize, k: usize| pose.angles[4 * f + k];
-    // A finger none of whose points beyond the MCP has a marker, and free
+    // A finger none of whose points beyond the MCP (the thumb's: beyond
+    // the CMC) has a marker, and free
     // to bend (held still, the pull would only add a constant that slows
     // the fit's convergence test).
     let hidden = |f: usize| {
@@ -241,9 +242,18 @@ fn add_stabilisers(config: &FitConfig, problem: &Problem, pose: &Pose, acc: &mut
             let r = w * (a(f, DIP) - 2.0 / 3.0 * a(f, PIP));
             acc.row2(angle(f, DIP), w, angle(f, PIP), -w * 2.0 / 3.0, r);
         }
-        if s.hidden_curl > 0.0 && hidden(f) {
+    }
+    if s.hidden_curl > 0.0 {
+        // The thumb's last three angles (CMC flexion, MCP, IP) sit where a
+        // finger's MCP, PIP and DIP do.
+        for f in (0..5).filter(|&f| hidden(f)) {
+            let targets = if f == 0 {
+                s.hidden_thumb_target
+            } else {
+                s.hidden_curl_target
+            };
             let w = s.hidden_curl;
-            for (k, target) in [MCP, PIP, DIP].into_iter().zip(s.hidden_curl_target) {
+            for (k, target) in [MCP, PIP, DIP].into_iter().zip(targets) {
                 acc.row1(angle(f, k), w, w * (a(f, k) - target));
             }
         }

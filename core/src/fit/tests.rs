@@ -243,24 +243,25 @@ fn hidden_joints_follow_the_prior() {
     }
 }
 
-/// A random pose whose little finger shows nothing beyond its MCP, and a
-/// motion term that remembers that finger open and holds it loosely.
-fn little_finger_hidden_and_remembered_open() -> (HandGeometry, Camera, Pose, Targets, Prior) {
+/// A random pose whose chain `f` (0 the thumb, 4 the little finger) shows
+/// nothing beyond its MCP (the thumb's CMC), and a motion term that
+/// remembers the chain open and holds it loosely.
+fn chain_hidden_and_remembered_open(f: usize) -> (HandGeometry, Camera, Pose, Targets, Prior) {
     let camera = Camera::vga();
     let hand = HandGeometry::default();
     let mut rng = ChaCha8Rng::seed_from_u64(10);
     let truth = random_pose(&mut rng, &hand);
     let mut targets = exact_targets(&hand, &camera, &truth);
-    for j in 18..21 {
+    for j in 4 * f + 2..4 * f + 5 {
         targets.clear(j);
     }
     let mut prior = Prior {
         pose: truth,
         sigma: [0.05; NUM_PARAMS],
     };
-    for k in 1..4 {
-        prior.pose.angles[16 + k] = 0.0;
-        prior.sigma[ANGLES + 16 + k] = 0.5;
+    for k in 4 * f + 1..4 * f + 4 {
+        prior.pose.angles[k] = 0.0;
+        prior.sigma[ANGLES + k] = 0.5;
     }
     (hand, camera, truth, targets, prior)
 }
@@ -279,7 +280,7 @@ fn fit_with_curl(hidden_curl: f64, problem: &Problem, start: &Pose) -> FitResult
 
 #[test]
 fn a_hidden_finger_settles_into_a_curl_and_a_seen_one_does_not() {
-    let (hand, camera, truth, targets, prior) = little_finger_hidden_and_remembered_open();
+    let (hand, camera, truth, targets, prior) = chain_hidden_and_remembered_open(4);
     let problem = Problem {
         hand: &hand,
         markers: &MarkerModel::on_joints(),
@@ -310,8 +311,41 @@ fn a_hidden_finger_settles_into_a_curl_and_a_seen_one_does_not() {
 }
 
 #[test]
+fn a_thumb_that_shows_nothing_beyond_its_cmc_folds_over_the_fingers() {
+    let (hand, camera, truth, targets, prior) = chain_hidden_and_remembered_open(0);
+    let problem = Problem {
+        hand: &hand,
+        markers: &MarkerModel::on_joints(),
+        camera: &camera,
+        targets: &targets,
+        prior: Some(&prior),
+        active: &ALL_ACTIVE,
+    };
+    let alone = fit_with_curl(0.0, &problem, &truth).pose;
+    let folding = fit_with_curl(3.0, &problem, &truth).pose;
+    let target = Stabilisers::default().hidden_thumb_target;
+    // The thumb's MCP and IP, held open without the pull, fold with it.
+    for (k, want) in [(2, target[1]), (3, target[2])] {
+        assert!(
+            alone.angles[k].abs() < 0.05 && folding.angles[k] > 0.5 * want,
+            "thumb angle {k}: {} toward {want} (without the pull: {})",
+            folding.angles[k],
+            alone.angles[k]
+        );
+    }
+    for k in 4..20 {
+        assert!(
+            (folding.angles[k] - alone.angles[k]).abs() < 0.02,
+            "angle {k}: {} vs {}",
+            folding.angles[k],
+            alone.angles[k]
+        );
+    }
+}
+
+#[test]
 fn a_finger_the_frame_shows_or_the_fit_holds_still_is_not_pulled_into_a_curl() {
-    let (hand, camera, truth, mut targets, prior) = little_finger_hidden_and_remembered_open();
+    let (hand, camera, truth, mut targets, prior) = chain_hidden_and_remembered_open(4);
     // Markers that name only the little finger are in the frame, though
     // none is a target of this fit.
     targets.not_hidden[4] = true;
