@@ -278,9 +278,10 @@ fn fit_with_curl(hidden_curl: f64, problem: &Problem, start: &Pose) -> FitResult
     Fitter::default().fit(&config, problem, start)
 }
 
-#[test]
-fn a_hidden_finger_settles_into_a_curl_and_a_seen_one_does_not() {
-    let (hand, camera, truth, targets, prior) = chain_hidden_and_remembered_open(4);
+/// The fits of chain `f` hidden and remembered open (see
+/// [`chain_hidden_and_remembered_open`]), without the pull and with it.
+fn fits_of_a_hidden_chain(f: usize) -> (Pose, Pose) {
+    let (hand, camera, truth, targets, prior) = chain_hidden_and_remembered_open(f);
     let problem = Problem {
         hand: &hand,
         markers: &MarkerModel::on_joints(),
@@ -289,8 +290,27 @@ fn a_hidden_finger_settles_into_a_curl_and_a_seen_one_does_not() {
         prior: Some(&prior),
         active: &ALL_ACTIVE,
     };
-    let alone = fit_with_curl(0.0, &problem, &truth).pose;
-    let curling = fit_with_curl(3.0, &problem, &truth).pose;
+    (
+        fit_with_curl(0.0, &problem, &truth).pose,
+        fit_with_curl(3.0, &problem, &truth).pose,
+    )
+}
+
+/// The chains other than `f`, all seen, keep the shape they have without the pull.
+fn assert_the_seen_chains_kept(alone: &Pose, pulled: &Pose, f: usize) {
+    for k in (0..NUM_ANGLES).filter(|k| k / 4 != f) {
+        assert!(
+            (pulled.angles[k] - alone.angles[k]).abs() < 0.02,
+            "angle {k}: {} vs {}",
+            pulled.angles[k],
+            alone.angles[k]
+        );
+    }
+}
+
+#[test]
+fn a_hidden_finger_settles_into_a_curl_and_a_seen_one_does_not() {
+    let (alone, curling) = fits_of_a_hidden_chain(4);
     let target = Stabilisers::default().hidden_curl_target;
     assert!(
         alone.angles[18].abs() < 0.05 && curling.angles[18] > 0.5 * target[1],
@@ -299,30 +319,12 @@ fn a_hidden_finger_settles_into_a_curl_and_a_seen_one_does_not() {
         target[1],
         alone.angles[18]
     );
-    // The seen fingers keep the shape they have without the pull.
-    for k in 4..16 {
-        assert!(
-            (curling.angles[k] - alone.angles[k]).abs() < 0.02,
-            "angle {k}: {} vs {}",
-            curling.angles[k],
-            alone.angles[k]
-        );
-    }
+    assert_the_seen_chains_kept(&alone, &curling, 4);
 }
 
 #[test]
 fn a_thumb_that_shows_nothing_beyond_its_cmc_folds_over_the_fingers() {
-    let (hand, camera, truth, targets, prior) = chain_hidden_and_remembered_open(0);
-    let problem = Problem {
-        hand: &hand,
-        markers: &MarkerModel::on_joints(),
-        camera: &camera,
-        targets: &targets,
-        prior: Some(&prior),
-        active: &ALL_ACTIVE,
-    };
-    let alone = fit_with_curl(0.0, &problem, &truth).pose;
-    let folding = fit_with_curl(3.0, &problem, &truth).pose;
+    let (alone, folding) = fits_of_a_hidden_chain(0);
     let target = Stabilisers::default().hidden_thumb_target;
     // The thumb's MCP and IP, held open without the pull, fold with it.
     for (k, want) in [(2, target[1]), (3, target[2])] {
@@ -333,14 +335,7 @@ fn a_thumb_that_shows_nothing_beyond_its_cmc_folds_over_the_fingers() {
             alone.angles[k]
         );
     }
-    for k in 4..20 {
-        assert!(
-            (folding.angles[k] - alone.angles[k]).abs() < 0.02,
-            "angle {k}: {} vs {}",
-            folding.angles[k],
-            alone.angles[k]
-        );
-    }
+    assert_the_seen_chains_kept(&alone, &folding, 0);
 }
 
 #[test]
