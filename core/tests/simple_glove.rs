@@ -54,6 +54,37 @@ fn exact_simple_glove_markers_through_fists_are_tracked_to_a_few_millimetres() {
     assert_eq!(c.len(), 5, "every finger reports its correspondence");
 }
 
+#[test]
+fn hidden_fingers_of_the_simple_glove_are_left_to_the_correspondence_not_curled() {
+    let seq = synth::generate(&SynthConfig {
+        glove: GloveName::Simple,
+        frames: 300,
+        occlusion: true,
+        proportion_jitter: 0.05,
+        seed: 916,
+        ..SynthConfig::default()
+    })
+    .unwrap();
+    let joints = |hidden_curl: f64| {
+        let mut config = TrackerConfig::default();
+        config.fit.stabilisers.hidden_curl = hidden_curl;
+        let glove = Glove::from_spec(&seq.glove).unwrap();
+        let mut tracker = Tracker::new(seq.camera.clone(), seq.hand.geometry().unwrap(), config)
+            .with_markers(&glove.markers);
+        seq.frames
+            .iter()
+            .map(|f| tracker.track_frame(f).joints)
+            .collect::<Vec<_>>()
+    };
+    // Pulled into a curl this sequence ran away: 41.7 mm against 7.4 mm.
+    let (curled, held) = (
+        joints(TrackerConfig::default().fit.stabilisers.hidden_curl),
+        joints(0.0),
+    );
+    let differing = curled.iter().zip(&held).filter(|(a, b)| a != b).count();
+    assert_eq!(differing, 0, "{differing} of {} frames differ", held.len());
+}
+
 /// Which point each assigned candidate truly marks: the nearest true
 /// projection among its finger's points (exact markers sit on them).
 fn wrong_assignments(seq: &Sequence, i: usize, d: &Descriptor) -> Vec<(Joint, Joint)> {

@@ -64,10 +64,10 @@ pub struct Stabilisers {
     /// weight of 5 on the fingers took MPJPE from 9.9 to 8.6 mm and the
     /// hidden fingers' PIP error from 22° to 11° (2 and 12 did less); the
     /// thumb's pull then took it to 8.0 mm (1280×720, seeds 911–914: 9.6 →
-    /// 8.9 → 8.4 mm). Fingers whose markers name only the finger are exempt
-    /// while the frame shows any of them
-    /// ([`crate::fit::Targets::not_hidden`]): there the correspondence, not
-    /// the frame, leaves their points empty.
+    /// 8.9 → 8.4 mm). Frames whose markers name only their finger (the
+    /// simple glove) are exempt ([`crate::fit::Targets::not_hidden`]):
+    /// there the correspondence, not the frame, leaves points empty, and
+    /// pulled, its exact marker lists went 6.5 → 15.0 mm (seeds 915–918).
     pub hidden_curl: f64,
     /// MCP, PIP and DIP flexion (radians) a hidden finger curls toward: a
     /// loose fist, its DIP at about ⅔ of its PIP.

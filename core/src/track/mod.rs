@@ -307,10 +307,12 @@ impl Tracker {
     fn choose(&self, projected: Option<&[Vector2<f64>; NUM_JOINTS]>) -> Targets {
         let s = &self.scratch;
         let mut targets = Targets::default();
+        // With markers that name only their finger, the correspondence, not
+        // the frame, decides which points stay empty.
+        let by_finger = s.fingers.iter().any(|f| !f.is_empty());
         for finger in Finger::ALL {
-            let f = finger.index();
             let unmarked = finger.joints()[1..].iter().all(|j| !self.marked[j.index()]);
-            targets.not_hidden[f] = unmarked || !s.fingers[f].is_empty();
+            targets.not_hidden[finger.index()] = unmarked || by_finger;
         }
         for j in 0..NUM_JOINTS {
             let list = &s.candidates[j][..s.counts[j]];
