@@ -246,6 +246,14 @@ pub struct StatusConfig {
     /// A refit from other starts replaces the fit only when it lowers the
     /// marker and constraint cost by this share of it (at least 1 σ²).
     pub recovery_margin: f64,
+    /// Troubled frames at most that pass without a search from scratch (and
+    /// without sorting a simple glove's candidates afresh) after such a
+    /// search left the frame in trouble: the wait starts at 1 and doubles
+    /// while searches fail; refits from nearby shapes still run on every
+    /// troubled frame. 0 searches on every one. On the tuning sets 4 cut
+    /// the iterations of rendered frames by a quarter and of the simple
+    /// glove's marker lists by a third, at the same error.
+    pub max_search_wait: u32,
     /// A frame that set aside more than this share of its markers as
     /// outliers is `uncertain` (as many as it kept: `lost`).
     pub rejected_share: f64,
@@ -269,6 +277,7 @@ impl Default for StatusConfig {
             noise_gate: 1.5,
             adaptive_sigma: Some(AdaptiveSigma::default()),
             recovery_margin: 0.2,
+            max_search_wait: 4,
             rejected_share: 0.25,
             uncertain_rms_mm: 7.0,
             lost_rms_mm: 20.0,

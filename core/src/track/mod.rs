@@ -77,6 +77,10 @@ pub struct Tracker {
     /// Per finger, when a curl last failed to explain its unmarked points,
     /// and which of them were unmarked then.
     hidden_tried: [(u64, u8); 5],
+    /// Troubled frames still to pass without a search from scratch, and the
+    /// wait the last failed search set (see [`StatusConfig::max_search_wait`]).
+    #[serde(default)]
+    search_wait: (u32, u32),
     /// Running estimate of the marker RMS while tracking, pixels: the
     /// frame's own noise level, against which trouble is judged.
     noise_px: Option<f64>,
@@ -161,6 +165,7 @@ impl Tracker {
             last_supported: f64::MIN,
             noise_px: None,
             hidden_tried: [(0, 0); 5],
+            search_wait: (0, 0),
             learning: Default::default(),
             scratch: Scratch::default(),
         }
@@ -443,11 +448,25 @@ impl Tracker {
         let mut outcome = Outcome::new(fit, targets, iterations, refits, Some(predicted));
         self.explain_hidden(&mut outcome, Some(&prior));
         outcome.troubled = self.in_trouble(&outcome);
-        if outcome.troubled {
-            self.refit_from_many(&mut outcome);
+        if !outcome.troubled {
+            self.search_wait = (0, 0);
+        } else if self.search_wait.0 > 0 {
+            self.search_wait.0 -= 1;
+            self.refit_from_many(&mut outcome, false);
+        } else {
+            self.refit_from_many(&mut outcome, true);
             if self.in_trouble(&outcome) && self.may_reconsider_fingers(&outcome.targets) {
                 self.reconsider_fingers(&mut outcome);
             }
+            // A search that left the frame in trouble is not repeated on
+            // every troubled frame after it: the wait doubles while they fail.
+            let max = self.config.status.max_search_wait;
+            let wait = (2 * self.search_wait.1).clamp(1, max.max(1));
+            self.search_wait = if max > 0 && self.in_trouble(&outcome) {
+                (wait, wait)
+            } else {
+                (0, 0)
+            };
         }
         // After a restart the prediction is known to be wrong.
         let prior = (!outcome.restarted).then_some(&prior);
@@ -700,8 +719,9 @@ impl Tracker {
     }
 
     /// The thesis's cure for false minima: refit from several shapes and
-    /// keep the one that explains the markers best.
-    fn refit_from_many(&mut self, outcome: &mut Outcome) {
+    /// keep the one that explains the markers best; `from_scratch`, also
+    /// search from scratch when none of them explains the markers.
+    fn refit_from_many(&mut self, outcome: &mut Outcome, from_scratch: bool) {
         // Compare basins without the motion term: the prediction is what may be wrong.
         let score = |f: &FitResult| f.cost.markers + f.cost.strain;
         let here = self.fit(&outcome.targets, None, &outcome.fit.pose);
@@ -731,6 +751,9 @@ impl Tracker {
         if score(&best) < score(&here) && !self.in_trouble(&explained) {
             outcome.fit = best;
             outcome.restarted = true;
+            return;
+        }
+        if !from_scratch {
             return;
         }
         let Tracker {

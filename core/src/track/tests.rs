@@ -572,3 +572,35 @@ fn fingers_a_render_hides_are_found_curled_rather_than_as_last_seen() {
         1e3 * held
     );
 }
+
+#[test]
+fn a_hand_in_lasting_trouble_is_not_searched_for_from_scratch_on_every_frame() {
+    // Markers 12 px off at random keep every frame's RMS above the trouble line.
+    let hand = HandGeometry::default();
+    let camera = Camera::vga();
+    let run = |max_search_wait: u32| {
+        let mut config = TrackerConfig::default();
+        config.status.max_search_wait = max_search_wait;
+        let mut tracker = Tracker::new(camera.clone(), hand.clone(), config);
+        let mut rng = ChaCha8Rng::seed_from_u64(12);
+        let (mut iterations, mut error) = (0, 0.0);
+        for i in 0..60 {
+            let pose = path(i, 30.0);
+            let seen = markers(&hand, &camera, &pose, 12.0, &mut rng);
+            let d = tracker.track(i as f64 / 30.0, &seen);
+            iterations += d.quality.iterations;
+            error += mpjpe(&d, &hand, &pose) / 60.0;
+        }
+        (iterations, error)
+    };
+    let (waiting, searching) = (run(StatusConfig::default().max_search_wait), run(0));
+    // Measured: 33 735 iterations against 94 026, 70.3 mm against 70.8 mm.
+    assert!(
+        waiting.0 < searching.0 / 2 && waiting.1 < 1.1 * searching.1,
+        "{} iterations and {:.1} mm waiting, {} and {:.1} mm searching every frame",
+        waiting.0,
+        1e3 * waiting.1,
+        searching.0,
+        1e3 * searching.1
+    );
+}
