@@ -67,7 +67,8 @@ pub struct Stabilisers {
     /// 8.9 → 8.4 mm). Frames whose markers name only their finger (the
     /// simple glove) are exempt ([`crate::fit::Targets::not_hidden`]):
     /// there the correspondence, not the frame, leaves points empty, and
-    /// pulled, its exact marker lists went 6.5 → 15.0 mm (seeds 915–918).
+    /// with the fingers it showed no candidates of pulled, its exact marker
+    /// lists went 6.5 → 15.0 mm (seeds 915–918).
     pub hidden_curl: f64,
     /// MCP, PIP and DIP flexion (radians) a hidden finger curls toward: a
     /// loose fist, its DIP at about ⅔ of its PIP.

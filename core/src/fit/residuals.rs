@@ -190,10 +190,9 @@ fn add_coupling(config: &FitConfig, pose: &Pose, acc: &mut Accumulator) {
 fn add_stabilisers(config: &FitConfig, problem: &Problem, pose: &Pose, acc: &mut Accumulator) {
     let s = &config.stabilisers;
     let a = |f: usize, k: usize| pose.angles[4 * f + k];
-    // A finger none of whose points beyond the MCP (the thumb's: beyond
-    // the CMC) has a marker, and free
-    // to bend (held still, the pull would only add a constant that slows
-    // the fit's convergence test).
+    // A finger none of whose points beyond the MCP (the thumb's: beyond the
+    // CMC) has a marker, and free to bend (held still, the pull would only
+    // add a constant that slows the fit's convergence test).
     let hidden = |f: usize| {
         !problem.targets.not_hidden[f]
             && (2..5).all(|k| !problem.targets.has(4 * f + k))

@@ -107,6 +107,8 @@ struct Scratch {
     fingers: [FingerCandidates; 5],
     /// How each finger's candidates are placed this frame.
     finger_choices: [FingerChoice; 5],
+    /// Fingers this frame's targets do not take for hidden ([`Targets::not_hidden`]).
+    not_hidden: [bool; 5],
 }
 
 fn every_point_marked() -> [bool; NUM_JOINTS] {
@@ -305,20 +307,23 @@ impl Tracker {
             }
         }
         s.labelled_counts = s.counts;
+        // With markers that name only their finger, the correspondence, not
+        // the frame, decides which points stay empty.
+        let by_finger = s.fingers.iter().any(|f| !f.is_empty());
+        for finger in Finger::ALL {
+            let unmarked = finger.joints()[1..].iter().all(|j| !self.marked[j.index()]);
+            s.not_hidden[finger.index()] = unmarked || by_finger;
+        }
     }
 
     /// Targets taking, per point, the candidate nearest `projected` (or the
     /// best-scored one where `projected` is `None`).
     fn choose(&self, projected: Option<&[Vector2<f64>; NUM_JOINTS]>) -> Targets {
         let s = &self.scratch;
-        let mut targets = Targets::default();
-        // With markers that name only their finger, the correspondence, not
-        // the frame, decides which points stay empty.
-        let by_finger = s.fingers.iter().any(|f| !f.is_empty());
-        for finger in Finger::ALL {
-            let unmarked = finger.joints()[1..].iter().all(|j| !self.marked[j.index()]);
-            targets.not_hidden[finger.index()] = unmarked || by_finger;
-        }
+        let mut targets = Targets {
+            not_hidden: s.not_hidden,
+            ..Targets::default()
+        };
         for j in 0..NUM_JOINTS {
             let list = &s.candidates[j][..s.counts[j]];
             let best = match projected {

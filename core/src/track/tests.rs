@@ -518,11 +518,11 @@ fn a_wrist_band_pulled_by_the_light_moves_the_hand_less_than_its_rings_would() {
 /// Mean error of the points the tracker had no marker for, tracking every
 /// frame's detections with `config`, metres.
 fn hidden_point_error(
+    glove: &crate::detect::Glove,
     seq: &crate::render::RenderedSequence,
     detections: &[Vec<Observation>],
     config: TrackerConfig,
 ) -> f64 {
-    let glove = crate::detect::Glove::unique();
     let mut tracker = Tracker::new(seq.camera.clone(), seq.hand.clone(), config);
     tracker.set_marker_model(glove.marker_model(&seq.hand, true));
     let (mut sum, mut count) = (0.0, 0);
@@ -559,7 +559,7 @@ fn fingers_a_render_hides_are_found_curled_rather_than_as_last_seen() {
         let error = |hidden_curl: f64| {
             let mut config = TrackerConfig::default();
             config.fit.stabilisers.hidden_curl = hidden_curl;
-            hidden_point_error(&seq, &detections, config)
+            hidden_point_error(&glove, &seq, &detections, config)
         };
         curled += error(TrackerConfig::default().fit.stabilisers.hidden_curl) / 4.0;
         held += error(0.0) / 4.0;
