@@ -62,16 +62,15 @@ fn the_simple_glove_thresholds_find_more_markers_than_the_wrist_and_unique_glove
     );
 }
 
-#[test]
-fn a_short_rendered_simple_glove_sequence_is_tracked_from_its_detections_within_twelve_millimetres()
-{
-    let seq = synth::generate(&SynthConfig {
-        glove: GloveName::Simple,
-        frames: 24,
-        seed: 5,
-        ..SynthConfig::default()
-    })
-    .unwrap();
+/// Renders `config`'s sequence in the simple glove (each frame's noise
+/// drawn from `frame_seed(i)`) and tracks the detector's candidates with
+/// `smoothing`: the evaluation against the truth.
+fn track_rendered(
+    config: &SynthConfig,
+    frame_seed: impl Fn(usize) -> u64,
+    smoothing: Smoothing,
+) -> glovetrack_core::eval::EvalReport {
+    let seq = synth::generate(config).unwrap();
     let hand = seq.hand.geometry().unwrap();
     let glove = Glove::simple();
     let mut renderer = Renderer::default();
@@ -82,9 +81,9 @@ fn a_short_rendered_simple_glove_sequence_is_tracked_from_its_detections_within_
         .enumerate()
         .map(|(i, f)| {
             let pose = f.truth.as_ref().unwrap().params.to_pose();
-            let config = RenderConfig::default();
+            let render = RenderConfig::default();
             let out = renderer
-                .render(&seq.camera, &hand, &pose, &glove, &config, i as u64)
+                .render(&seq.camera, &hand, &pose, &glove, &render, frame_seed(i))
                 .unwrap();
             let found = detector.detect(&out.image.view());
             (f.t, found.iter().map(|c| c.marker.observation()).collect())
@@ -93,16 +92,47 @@ fn a_short_rendered_simple_glove_sequence_is_tracked_from_its_detections_within_
     let mut setup = Tracker::new(seq.camera.clone(), hand.clone(), TrackerConfig::default())
         .with_markers(&glove.markers);
     setup.set_marker_model(glove.marker_model(&hand, true));
+    let descriptors = track_recording(&setup, &frames, smoothing);
+    let mut e = Evaluation::default();
+    for (d, f) in descriptors.iter().zip(&seq.frames) {
+        e.add(d, f.truth.as_ref().unwrap());
+    }
+    e.report()
+}
+
+#[test]
+fn a_short_rendered_simple_glove_sequence_is_tracked_from_its_detections_within_twelve_millimetres()
+{
+    let config = SynthConfig {
+        glove: GloveName::Simple,
+        frames: 24,
+        seed: 5,
+        ..SynthConfig::default()
+    };
     for smoothing in [Smoothing::Depth, Smoothing::Causal] {
-        let descriptors = track_recording(&setup, &frames, smoothing);
-        let mut e = Evaluation::default();
-        for (d, f) in descriptors.iter().zip(&seq.frames) {
-            e.add(d, f.truth.as_ref().unwrap());
-        }
-        let r = e.report();
+        let r = track_rendered(&config, |i| i as u64, smoothing);
         // 10.0 mm steadied and 10.2 mm causal; the glove and wrist
         // thresholds shared with the unique glove gave 12.4 and 13.2.
         assert!(r.mpjpe_mm < 11.5, "{smoothing:?}: {r:?}");
         assert!(r.lost_share == 0.0, "{smoothing:?}: {r:?}");
     }
+}
+
+#[test]
+fn a_finger_reappearing_far_from_its_curl_does_not_throw_the_hand_along_the_view_ray() {
+    // Seed 944 as `synth --images` renders it: at frame 39 the little
+    // finger comes out of the fist, the fit from the curled prediction
+    // misses its markers by 33 px, and a search from scratch found a
+    // cheaper but still wrong pose 23 cm nearer the camera: 122.6 mm over
+    // the 60 frames. With the searches also starting at the predicted
+    // placement, and none taken that leaves the markers unexplained: 22.2 mm.
+    let config = SynthConfig {
+        glove: GloveName::Simple,
+        frames: 60,
+        seed: 944,
+        proportion_jitter: 0.05,
+        ..SynthConfig::default()
+    };
+    let r = track_rendered(&config, |i| 944 ^ ((i as u64) << 20), Smoothing::Depth);
+    assert!(r.mpjpe_mm < 40.0, "{r:?}");
 }

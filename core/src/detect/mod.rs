@@ -400,6 +400,9 @@ impl Detector {
             };
             keep.push(ok);
         }
+        if simple {
+            self.keep_chained(&mut keep);
+        }
         // A hand has one wrist: of several bands the one with the most glove
         // around it (the others are white things near the hand; keeping
         // only one halved the wrong labels of 1000 bench frames).
@@ -420,6 +423,38 @@ impl Detector {
             keep[k - 1]
         });
         self.keep = keep;
+    }
+
+    /// Simple glove: a finger-colour patch short of company of its own is
+    /// kept when it lies within `company_reach` of its lengths of a kept
+    /// one. The tip of a straight finger is a small cap whose nearest
+    /// markers (its PIP, then its MCP) lie four and eight of its lengths
+    /// away: it had only one companion, and the fingertips a frame showed
+    /// were dropped.
+    fn keep_chained(&self, keep: &mut [bool]) {
+        let reach = self.config.company_reach;
+        loop {
+            let mut grew = false;
+            for (i, c) in self.candidates.iter().enumerate() {
+                if keep[i] || c.marker.finger.is_none() {
+                    continue;
+                }
+                let length = self.lengths[i];
+                let chained = self.candidates.iter().enumerate().any(|(k, o)| {
+                    keep[k]
+                        && o.marker.finger.is_some()
+                        && (o.marker.x - c.marker.x).hypot(o.marker.y - c.marker.y)
+                            <= reach * length
+                });
+                if chained {
+                    keep[i] = true;
+                    grew = true;
+                }
+            }
+            if !grew {
+                return;
+            }
+        }
     }
 
     /// Candidates of the last decoded frame.

@@ -64,11 +64,12 @@ pub struct Stabilisers {
     /// weight of 5 on the fingers took MPJPE from 9.9 to 8.6 mm and the
     /// hidden fingers' PIP error from 22° to 11° (2 and 12 did less); the
     /// thumb's pull then took it to 8.0 mm (1280×720, seeds 911–914: 9.6 →
-    /// 8.9 → 8.4 mm). Frames whose markers name only their finger (the
-    /// simple glove) are exempt ([`crate::fit::Targets::not_hidden`]):
+    /// 8.9 → 8.4 mm). Marker lists whose markers name only their finger
+    /// (the simple glove) are exempt ([`crate::fit::Targets::not_hidden`]):
     /// there the correspondence, not the frame, leaves points empty, and
     /// with the fingers it showed no candidates of pulled, its exact marker
-    /// lists went 6.5 → 15.0 mm (seeds 915–918).
+    /// lists went 6.5 → 15.0 mm (seeds 915–918). The simple glove's image
+    /// frames are not: pulled, 16 of its renders went 15.4 → 11.0 mm.
     pub hidden_curl: f64,
     /// MCP, PIP and DIP flexion (radians) a hidden finger curls toward: a
     /// loose fist, its DIP at about ⅔ of its PIP.

@@ -36,8 +36,8 @@ pub struct Targets {
     /// Weight per joint (0 = no marker); scales the squared residual.
     pub weight: [f64; NUM_JOINTS],
     /// Fingers not to be taken for hidden when no target lies beyond their
-    /// MCP (see [`Stabilisers::hidden_curl`]): the frame's markers name
-    /// only their finger, or the glove marks nothing there.
+    /// MCP (see [`Stabilisers::hidden_curl`]): the frame is a marker list
+    /// whose markers name only their finger, or the glove marks nothing there.
     #[serde(default)]
     pub not_hidden: [bool; 5],
 }

@@ -259,6 +259,15 @@ pub struct StatusConfig {
     pub rejected_share: f64,
     /// Marker RMS up to this is `tracking`.
     pub uncertain_rms_mm: f64,
+    /// So is an RMS up to this many times the running noise estimate: a
+    /// fit its refits left that far above the frame's noise explains the
+    /// markers no better than a wrong pose would, and its velocity is
+    /// dropped like any `uncertain` frame's. On the tuning renders
+    /// (1280×720, seeds 911–914) such frames were 14 mm off against 7.6 mm
+    /// for the rest; flagged at 4 times, MPJPE went 8.35 → 7.85 mm with 4 %
+    /// of the frames `uncertain` (2.5 times: 7.93 mm and 5.6 %; 6 times:
+    /// 8.16 mm).
+    pub uncertain_noise_ratio: f64,
     /// Marker RMS above this is `lost`.
     pub lost_rms_mm: f64,
     /// How long the hand may go without enough markers before it is `lost`, seconds.
@@ -280,6 +289,7 @@ impl Default for StatusConfig {
             max_search_wait: 4,
             rejected_share: 0.25,
             uncertain_rms_mm: 7.0,
+            uncertain_noise_ratio: 4.0,
             lost_rms_mm: 20.0,
             max_coast: 0.5,
         }

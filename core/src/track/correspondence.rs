@@ -615,7 +615,7 @@ impl Tracker {
         outcome.refits += refits;
         let here = score(&outcome.fit);
         let margin = self.config.status.recovery_margin * here.max(1.0);
-        if score(&fit) < here - margin {
+        if score(&fit) < here - margin && !self.misfit(&fit) {
             outcome.fit = fit;
             outcome.targets = targets;
             outcome.restarted = true;

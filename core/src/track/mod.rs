@@ -307,9 +307,14 @@ impl Tracker {
             }
         }
         s.labelled_counts = s.counts;
-        // With markers that name only their finger, the correspondence, not
-        // the frame, decides which points stay empty.
-        let by_finger = s.fingers.iter().any(|f| !f.is_empty());
+        // With listed markers that name only their finger, the correspondence,
+        // not the frame, decides which points stay empty. A simple glove's
+        // image shows the finger's rings wherever they face the camera, so
+        // there a finger showing none beyond its MCP is taken for curled as
+        // on the unique glove: on 16 renders (seeds 971–986, 640×480) that
+        // took MPJPE from 15.4 to 11.0 mm, while the exact lists (seeds
+        // 911–918) went 5.8 → 12.2 mm with two of eight running away.
+        let by_finger = self.marker_model.is_on_joints() && s.fingers.iter().any(|f| !f.is_empty());
         for finger in Finger::ALL {
             let unmarked = finger.joints()[1..].iter().all(|j| !self.marked[j.index()]);
             s.not_hidden[finger.index()] = unmarked || by_finger;
@@ -715,12 +720,28 @@ impl Tracker {
     }
 
     fn in_trouble(&self, outcome: &Outcome) -> bool {
+        self.misfit(&outcome.fit)
+            || deviation(&self.hand, outcome) > self.config.status.trouble_jump
+    }
+
+    /// Whether `fit` leaves the markers unexplained: its RMS above
+    /// `trouble_rms_mm` or `trouble_noise_ratio` times the running noise.
+    /// A search that ends in such a fit has found no better place for the
+    /// hand, only another wrong one: taken, it jumped a hand seen by a few
+    /// crowded markers 20 cm along the view ray (a simple glove render,
+    /// seed 944).
+    pub(super) fn misfit(&self, fit: &FitResult) -> bool {
         let s = &self.config.status;
-        let rms_mm = outcome.fit.rms_px * self.mm_per_px(&outcome.fit.pose);
-        let above_noise = self
-            .noise_px
-            .is_some_and(|n| outcome.fit.rms_px > s.trouble_noise_ratio * n.max(s.noise_floor_px));
-        rms_mm > s.trouble_rms_mm || above_noise || deviation(&self.hand, outcome) > s.trouble_jump
+        let rms_mm = fit.rms_px * self.mm_per_px(&fit.pose);
+        rms_mm > s.trouble_rms_mm || self.above_noise(fit, s.trouble_noise_ratio)
+    }
+
+    /// Whether `fit`'s marker RMS exceeds `ratio` times the running noise
+    /// estimate (none yet: no).
+    fn above_noise(&self, fit: &FitResult, ratio: f64) -> bool {
+        let floor = self.config.status.noise_floor_px;
+        self.noise_px
+            .is_some_and(|n| fit.rms_px > ratio * n.max(floor))
     }
 
     /// The thesis's cure for false minima: refit from several shapes and
@@ -738,6 +759,12 @@ impl Tracker {
         if let Some(good) = self.last_good {
             starts.push(here.pose.with_shape(&good.angles));
         }
+        // The fit without the motion term may itself have been dragged off
+        // by what put the frame in trouble (a finger reappearing far from
+        // its hidden shape): the same shapes also at the predicted placement.
+        if let Some(predicted) = outcome.predicted {
+            starts.extend(START_SHAPES.iter().map(|s| predicted.with_shape(s)));
+        }
         let mut best = here;
         for start in starts {
             let fit = self.fit(&outcome.targets, None, &start);
@@ -748,12 +775,7 @@ impl Tracker {
             }
         }
         // Starting from scratch is dear: only when no nearby start explains the markers.
-        let explained = Outcome {
-            fit: best,
-            predicted: None,
-            ..*outcome
-        };
-        if score(&best) < score(&here) && !self.in_trouble(&explained) {
+        if score(&best) < score(&here) && !self.misfit(&best) {
             outcome.fit = best;
             outcome.restarted = true;
             return;
@@ -783,7 +805,7 @@ impl Tracker {
             }
         }
         let margin = self.config.status.recovery_margin * score(&here).max(1.0);
-        if score(&best) < score(&here) - margin {
+        if score(&best) < score(&here) - margin && !self.misfit(&best) {
             // A clearly better basin: the prediction was wrong, so the
             // motion starts again from here.
             outcome.fit = best;
@@ -804,7 +826,11 @@ impl Tracker {
             || (!supported && t - self.last_supported > s.max_coast)
         {
             Status::Lost
-        } else if rms_mm > s.uncertain_rms_mm || !supported || contested {
+        } else if rms_mm > s.uncertain_rms_mm
+            || self.above_noise(&outcome.fit, s.uncertain_noise_ratio)
+            || !supported
+            || contested
+        {
             Status::Uncertain
         } else {
             Status::Tracking

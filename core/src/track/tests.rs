@@ -418,6 +418,46 @@ fn steadying_the_depth_helps_a_noisy_recording_and_leaves_an_exact_one_be() {
 }
 
 #[test]
+fn a_fit_left_far_above_the_frames_noise_is_flagged_uncertain() {
+    let hand = HandGeometry::default();
+    let camera = Camera::vga();
+    // Markers 0.2 px from their joints teach the noise estimate; then one
+    // frame's markers are each thrown up to 4 px off, which no pose
+    // explains. Its RMS stays below `uncertain_rms_mm` (about 1 mm per
+    // pixel here), so only the noise ratio can tell.
+    let status_of_the_thrown_frame = |uncertain_noise_ratio: f64| {
+        let config = TrackerConfig {
+            status: StatusConfig {
+                uncertain_noise_ratio,
+                ..StatusConfig::default()
+            },
+            ..TrackerConfig::default()
+        };
+        let mut tracker = Tracker::new(camera.clone(), hand.clone(), config);
+        let mut rng = ChaCha8Rng::seed_from_u64(6);
+        for i in 0..30 {
+            let d = tracker.track(
+                i as f64 / 30.0,
+                &markers(&hand, &camera, &path(i, 30.0), 0.2, &mut rng),
+            );
+            assert_eq!(d.status, Status::Tracking, "frame {i}");
+        }
+        let d = tracker.track(
+            30.0 / 30.0,
+            &markers(&hand, &camera, &path(30, 30.0), 4.0, &mut rng),
+        );
+        let rms_mm = d.quality.rms_px * 1e3 * d.params.position[2] / camera.fx;
+        assert!(
+            rms_mm < StatusConfig::default().uncertain_rms_mm,
+            "RMS {rms_mm:.1} mm"
+        );
+        d.status
+    };
+    assert_eq!(status_of_the_thrown_frame(4.0), Status::Uncertain);
+    assert_eq!(status_of_the_thrown_frame(f64::INFINITY), Status::Tracking);
+}
+
+#[test]
 fn a_hand_seen_by_too_few_markers_does_not_run_on_at_its_last_speed() {
     let hand = HandGeometry::default();
     let camera = Camera::vga();
@@ -537,14 +577,15 @@ fn hidden_point_error(
     sum / count.max(1) as f64
 }
 
-#[test]
-fn fingers_a_render_hides_are_found_curled_rather_than_as_last_seen() {
-    let glove = crate::detect::Glove::unique();
+/// Mean error of the points without a marker over `seeds` renders of
+/// `frames` frames in `glove`, tracked from their detections with the
+/// hidden-finger pull at its default and off: (curled, held as last seen).
+fn hidden_point_errors(glove: &crate::detect::Glove, seeds: u64, frames: usize) -> (f64, f64) {
     let mut detector =
-        crate::detect::Detector::new(&glove, crate::detect::DetectorConfig::default()).unwrap();
+        crate::detect::Detector::new(glove, crate::detect::DetectorConfig::default()).unwrap();
     let (mut curled, mut held) = (0.0, 0.0);
-    for seed in 1..=4 {
-        let seq = crate::render::render_sequence(&glove, 150, seed, 1);
+    for seed in 1..=seeds {
+        let seq = crate::render::render_sequence(glove, frames, seed, 1);
         let detections: Vec<Vec<Observation>> = seq
             .frames
             .iter()
@@ -559,12 +600,32 @@ fn fingers_a_render_hides_are_found_curled_rather_than_as_last_seen() {
         let error = |hidden_curl: f64| {
             let mut config = TrackerConfig::default();
             config.fit.stabilisers.hidden_curl = hidden_curl;
-            hidden_point_error(&glove, &seq, &detections, config)
+            hidden_point_error(glove, &seq, &detections, config)
         };
-        curled += error(TrackerConfig::default().fit.stabilisers.hidden_curl) / 4.0;
-        held += error(0.0) / 4.0;
+        curled += error(TrackerConfig::default().fit.stabilisers.hidden_curl) / seeds as f64;
+        held += error(0.0) / seeds as f64;
     }
+    (curled, held)
+}
+
+#[test]
+fn fingers_a_render_hides_are_found_curled_rather_than_as_last_seen() {
+    let (curled, held) = hidden_point_errors(&crate::detect::Glove::unique(), 4, 150);
     // Measured: 16.1 mm curled, 22.3 mm held as last seen.
+    assert!(
+        curled < 0.85 * held,
+        "points without a marker {:.1} mm off curled, {:.1} mm held",
+        1e3 * curled,
+        1e3 * held
+    );
+}
+
+#[test]
+fn fingers_a_simple_glove_render_hides_are_found_curled_too() {
+    // Its markers name only their finger, yet in an image a finger that
+    // shows no ring beyond its MCP is as likely curled as on the unique glove.
+    let (curled, held) = hidden_point_errors(&crate::detect::Glove::simple(), 4, 60);
+    // Measured: 14.4 mm curled, 26.7 mm held as last seen.
     assert!(
         curled < 0.85 * held,
         "points without a marker {:.1} mm off curled, {:.1} mm held",
