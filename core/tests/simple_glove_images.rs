@@ -136,3 +136,47 @@ fn a_finger_reappearing_far_from_its_curl_does_not_throw_the_hand_along_the_view
     let r = track_rendered(&config, |i| 944 ^ ((i as u64) << 20), Smoothing::Depth);
     assert!(r.mpjpe_mm < 40.0, "{r:?}");
 }
+
+#[test]
+fn the_cap_of_a_straight_finger_is_found_though_only_its_pip_ring_is_near() {
+    // Seed 955, frame 3, as `synth --images` renders it: the index finger
+    // points away from the others, and its cap's only neighbour within
+    // `company_reach` of its length is its PIP ring. Judged by its own
+    // company alone, the cap was dropped.
+    let seq = synth::generate(&SynthConfig {
+        glove: GloveName::Simple,
+        frames: 4,
+        seed: 955,
+        proportion_jitter: 0.05,
+        ..SynthConfig::default()
+    })
+    .unwrap();
+    let hand = seq.hand.geometry().unwrap();
+    let glove = Glove::simple();
+    let pose = seq.frames[3].truth.as_ref().unwrap().params.to_pose();
+    let out = Renderer::default()
+        .render(
+            &seq.camera,
+            &hand,
+            &pose,
+            &glove,
+            &RenderConfig::default(),
+            955 ^ (3 << 20),
+        )
+        .unwrap();
+    let tip = out
+        .markers
+        .iter()
+        .find(|m| m.joint == glovetrack_core::Joint::IndexTip && m.area >= MIN_VISIBLE_AREA)
+        .and_then(|m| m.centroid)
+        .expect("the index tip's cap is in view");
+    let mut detector = Detector::new(&glove, DetectorConfig::default()).unwrap();
+    let found = detector.detect(&out.image.view());
+    assert!(
+        found
+            .iter()
+            .any(|c| c.marker.finger == Some(glovetrack_core::Finger::Index)
+                && (c.marker.x - tip[0]).hypot(c.marker.y - tip[1]) < 3.0),
+        "no index candidate near the cap at {tip:?}: {found:?}"
+    );
+}

@@ -98,7 +98,10 @@ pub struct DetectorConfig {
     /// ... and must be at least this many times that marker's area.
     pub wrist_min_area_ratio: f64,
     /// Simple glove: other candidates a finger-colour patch needs within
-    /// `company_reach` of its lengths.
+    /// `company_reach` of its lengths, unless it lies that near a patch
+    /// that has them (a straight finger's small cap next to its PIP ring).
+    /// Chaining raised `detect --bench --glove simple --frames 300` recall
+    /// from 97.89 to 98.17 % (wrong labels 0.217 → 0.220 per frame).
     pub min_company: usize,
     pub company_reach: f64,
     /// Simple glove: `min_glove_share` for finger-colour patches. Lower than
