@@ -125,7 +125,7 @@ fn a_finger_reappearing_far_from_its_curl_does_not_throw_the_hand_along_the_view
     // misses its markers by 33 px, and a search from scratch found a
     // cheaper but still wrong pose 23 cm nearer the camera: 122.6 mm over
     // the 60 frames. With the searches also starting at the predicted
-    // placement, and none taken that leaves the markers unexplained: 22.2 mm.
+    // placement, and none taken that leaves the markers unexplained: 24.4 mm.
     let config = SynthConfig {
         glove: GloveName::Simple,
         frames: 60,

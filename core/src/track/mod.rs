@@ -761,8 +761,16 @@ impl Tracker {
         }
         // The fit without the motion term may itself have been dragged off
         // by what put the frame in trouble (a finger reappearing far from
-        // its hidden shape): the same shapes also at the predicted placement.
-        if let Some(predicted) = outcome.predicted {
+        // its hidden shape): then the same shapes also at the predicted
+        // placement. (On every troubled frame they cost the simple glove's
+        // marker lists half again their tracking time, to no gain there.)
+        let dragged = Outcome {
+            fit: here,
+            ..*outcome
+        };
+        if let Some(predicted) = outcome.predicted
+            && deviation(&self.hand, &dragged) > self.config.status.trouble_jump
+        {
             starts.extend(START_SHAPES.iter().map(|s| predicted.with_shape(s)));
         }
         let mut best = here;
