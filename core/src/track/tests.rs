@@ -608,10 +608,10 @@ fn hidden_point_errors(glove: &crate::detect::Glove, seeds: u64, frames: usize) 
     (curled, held)
 }
 
-#[test]
-fn fingers_a_render_hides_are_found_curled_rather_than_as_last_seen() {
-    let (curled, held) = hidden_point_errors(&crate::detect::Glove::unique(), 4, 150);
-    // Measured: 16.1 mm curled, 22.3 mm held as last seen.
+/// Asserts that curling the hidden fingers puts the points without a
+/// marker at least 15 % nearer than holding them as last seen.
+fn assert_curling_finds_hidden_points(glove: &crate::detect::Glove, seeds: u64, frames: usize) {
+    let (curled, held) = hidden_point_errors(glove, seeds, frames);
     assert!(
         curled < 0.85 * held,
         "points without a marker {:.1} mm off curled, {:.1} mm held",
@@ -621,17 +621,17 @@ fn fingers_a_render_hides_are_found_curled_rather_than_as_last_seen() {
 }
 
 #[test]
+fn fingers_a_render_hides_are_found_curled_rather_than_as_last_seen() {
+    // Measured: 16.1 mm curled, 22.3 mm held as last seen.
+    assert_curling_finds_hidden_points(&crate::detect::Glove::unique(), 4, 150);
+}
+
+#[test]
 fn fingers_a_simple_glove_render_hides_are_found_curled_too() {
     // Its markers name only their finger, yet in an image a finger that
-    // shows no ring beyond its MCP is as likely curled as on the unique glove.
-    let (curled, held) = hidden_point_errors(&crate::detect::Glove::simple(), 4, 60);
-    // Measured: 14.4 mm curled, 26.7 mm held as last seen.
-    assert!(
-        curled < 0.85 * held,
-        "points without a marker {:.1} mm off curled, {:.1} mm held",
-        1e3 * curled,
-        1e3 * held
-    );
+    // shows no ring beyond its MCP is as likely curled as on the unique
+    // glove. Measured: 14.4 mm curled, 26.7 mm held as last seen.
+    assert_curling_finds_hidden_points(&crate::detect::Glove::simple(), 4, 60);
 }
 
 #[test]
