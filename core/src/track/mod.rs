@@ -728,7 +728,7 @@ impl Tracker {
     /// `trouble_rms_mm` or `trouble_noise_ratio` times the running noise.
     /// A search that ends in such a fit has found no better place for the
     /// hand, only another wrong one: taken, it jumped a hand seen by a few
-    /// crowded markers 20 cm along the view ray (a simple glove render,
+    /// crowded markers 23 cm along the view ray (a simple glove render,
     /// seed 944).
     pub(super) fn misfit(&self, fit: &FitResult) -> bool {
         let s = &self.config.status;
