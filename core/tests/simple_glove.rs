@@ -55,7 +55,7 @@ fn exact_simple_glove_markers_through_fists_are_tracked_to_a_few_millimetres() {
 }
 
 #[test]
-fn hidden_fingers_of_the_simple_glove_are_left_to_the_correspondence_not_curled() {
+fn hidden_fingers_of_simple_glove_marker_lists_are_left_to_the_correspondence_not_curled() {
     let seq = synth::generate(&SynthConfig {
         glove: GloveName::Simple,
         frames: 300,

@@ -263,10 +263,10 @@ pub struct StatusConfig {
     /// fit its refits left that far above the frame's noise explains the
     /// markers no better than a wrong pose would, and its velocity is
     /// dropped like any `uncertain` frame's. On the tuning renders
-    /// (1280×720, seeds 911–914) such frames were 14 mm off against 7.6 mm
-    /// for the rest; flagged at 4 times, MPJPE went 8.35 → 7.85 mm with 4 %
-    /// of the frames `uncertain` (2.5 times: 7.93 mm and 5.6 %; 6 times:
-    /// 8.16 mm).
+    /// (1280×720, seeds 911–914) the frames above 2.5 times were 14 mm off
+    /// against 7.6 mm for the rest; flagged at 4 times, MPJPE went 8.35 →
+    /// 7.85 mm with 4 % of the frames `uncertain` (2.5 times: 7.93 mm and
+    /// 5.6 %; 6 times: 8.16 mm).
     pub uncertain_noise_ratio: f64,
     /// Marker RMS above this is `lost`.
     pub lost_rms_mm: f64,

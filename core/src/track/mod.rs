@@ -721,15 +721,16 @@ impl Tracker {
 
     fn in_trouble(&self, outcome: &Outcome) -> bool {
         self.misfit(&outcome.fit)
-            || deviation(&self.hand, outcome) > self.config.status.trouble_jump
+            || deviation(&self.hand, &outcome.fit.pose, outcome.predicted.as_ref())
+                > self.config.status.trouble_jump
     }
 
     /// Whether `fit` leaves the markers unexplained: its RMS above
     /// `trouble_rms_mm` or `trouble_noise_ratio` times the running noise.
     /// A search that ends in such a fit has found no better place for the
-    /// hand, only another wrong one: taken, it jumped a hand seen by a few
-    /// crowded markers 23 cm along the view ray (a simple glove render,
-    /// seed 944).
+    /// hand, only another wrong one: taken, it jumped a hand whose finger
+    /// had just come out of the fist 23 cm along the view ray (a simple
+    /// glove render, seed 944).
     pub(super) fn misfit(&self, fit: &FitResult) -> bool {
         let s = &self.config.status;
         let rms_mm = fit.rms_px * self.mm_per_px(&fit.pose);
@@ -764,12 +765,8 @@ impl Tracker {
         // its hidden shape): then the same shapes also at the predicted
         // placement. (On every troubled frame they cost the simple glove's
         // marker lists half again their tracking time, to no gain there.)
-        let dragged = Outcome {
-            fit: here,
-            ..*outcome
-        };
         if let Some(predicted) = outcome.predicted
-            && deviation(&self.hand, &dragged) > self.config.status.trouble_jump
+            && deviation(&self.hand, &here.pose, Some(&predicted)) > self.config.status.trouble_jump
         {
             starts.extend(START_SHAPES.iter().map(|s| predicted.with_shape(s)));
         }
@@ -1009,7 +1006,7 @@ impl Tracker {
                 iterations: outcome.iterations,
                 cost: outcome.fit.cost.total(),
                 strain: outcome.fit.cost.strain,
-                deviation: deviation(&self.hand, outcome),
+                deviation: deviation(&self.hand, &outcome.fit.pose, outcome.predicted.as_ref()),
                 confidence,
                 refits: outcome.refits,
             },
@@ -1018,13 +1015,13 @@ impl Tracker {
     }
 }
 
-/// Mean 3D distance of the fitted points from the predicted ones, metres.
-fn deviation(hand: &HandGeometry, outcome: &Outcome) -> f64 {
-    let Some(pred) = outcome.predicted else {
+/// Mean 3D distance of `pose`'s points from the `predicted` ones (none: 0), metres.
+fn deviation(hand: &HandGeometry, pose: &Pose, predicted: Option<&Pose>) -> f64 {
+    let Some(pred) = predicted else {
         return 0.0;
     };
-    let a = forward_kinematics(hand, &outcome.fit.pose);
-    let b = forward_kinematics(hand, &pred);
+    let a = forward_kinematics(hand, pose);
+    let b = forward_kinematics(hand, pred);
     a.iter()
         .zip(b.iter())
         .map(|(p, q)| (p - q).norm())
