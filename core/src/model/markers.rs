@@ -153,10 +153,18 @@ pub struct MarkerModel {
     /// [`MarkerModel::see_occluders`] found a finger or the palm across it.
     #[serde(skip, default = "whole_bands")]
     band_views: [[f64; 2]; NUM_JOINTS],
+    /// Per ring and band, how many of its facing half's samples
+    /// [`MarkerModel::see_occluders`] found in view (all unless it looked).
+    #[serde(skip, default = "all_samples_seen")]
+    band_samples_seen: [u8; NUM_JOINTS],
 }
 
 fn whole_bands() -> [[f64; 2]; NUM_JOINTS] {
     [WHOLE_BAND; NUM_JOINTS]
+}
+
+fn all_samples_seen() -> [u8; NUM_JOINTS] {
+    [BAND_SAMPLES as u8; NUM_JOINTS]
 }
 
 impl Default for MarkerModel {
@@ -172,6 +180,7 @@ impl MarkerModel {
             offsets: [Offset::None; NUM_JOINTS],
             caps: [[[0.0; 2]; CAP_TABLE]; 5],
             band_views: whole_bands(),
+            band_samples_seen: all_samples_seen(),
         }
     }
 
@@ -215,6 +224,7 @@ impl MarkerModel {
             offsets,
             caps,
             band_views: whole_bands(),
+            band_samples_seen: all_samples_seen(),
         }
     }
 
@@ -421,6 +431,7 @@ impl MarkerModel {
                     s += phi.cos() * phi.sin();
                 }
             }
+            self.band_samples_seen[j] = shown as u8;
             self.band_views[j] = if (MIN_BAND_SAMPLES_SEEN..BAND_SAMPLES).contains(&shown) {
                 [t / area, s / area]
             } else {
@@ -429,9 +440,18 @@ impl MarkerModel {
         }
     }
 
+    /// Whether point `j` has a finger ring that [`MarkerModel::see_occluders`]
+    /// found mostly hidden: too little of it in view for its centroid to be
+    /// placed, which then lies off the whole ring's by up to its radius.
+    pub fn ring_mostly_hidden(&self, j: usize) -> bool {
+        matches!(self.offsets[j], Offset::Ring { .. })
+            && (self.band_samples_seen[j] as usize) < MIN_BAND_SAMPLES_SEEN
+    }
+
     /// Forgets what [`MarkerModel::see_occluders`] found: every band whole.
     pub fn see_whole(&mut self) {
         self.band_views = whole_bands();
+        self.band_samples_seen = all_samples_seen();
     }
 
     /// Point `j`'s ring or band as posed in `kin`; `None` for other markers.

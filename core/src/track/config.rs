@@ -205,6 +205,14 @@ pub struct CorrespondenceConfig {
     /// Tuning renders (seeds 911–918 and 911–914 at 1280×720): 1 gives
     /// 10.2 and 9.9 mm, 0.3 gives 9.9 and 9.6 mm, 0.1 gives 10.7 and 9.6 mm.
     pub image_wrist_weight: f64,
+    /// Weight, times its score, of a ring the prediction shows mostly
+    /// hidden ([`crate::model::MarkerModel::ring_mostly_hidden`]). At the
+    /// true pose of 1280×720 renders (seeds 911–912) such rings' centroids
+    /// lay 3–12 px from the model's, against 0.7 px for rings seen whole
+    /// (640×480: 2–6 against 0.6 px). On 36 tuning renders (20 at 640×480,
+    /// 16 at 1280×720) 0.1 was better than 1 on 12 and 13 of them (median
+    /// −0.1 and −0.2 mm); 0.05 and 0.2 did about as well.
+    pub mostly_hidden_ring_weight: f64,
 }
 
 impl Default for CorrespondenceConfig {
@@ -217,6 +225,7 @@ impl Default for CorrespondenceConfig {
             hidden_weight: 4.0,
             leave_out_spurious: false,
             image_wrist_weight: 0.3,
+            mostly_hidden_ring_weight: 0.1,
         }
     }
 }

@@ -338,10 +338,19 @@ impl Tracker {
                 None => list.iter().max_by(|a, b| a.1.total_cmp(&b.1)),
             };
             if let Some(&(uv, score)) = best {
-                targets.set(j, uv, score);
+                targets.set(j, uv, self.target_weight(j, score));
             }
         }
         targets
+    }
+
+    /// How much a candidate of point `j` scored `score` weighs in the fit.
+    fn target_weight(&self, j: usize, score: f64) -> f64 {
+        if self.marker_model.ring_mostly_hidden(j) {
+            score * self.config.correspondence.mostly_hidden_ring_weight
+        } else {
+            score
+        }
     }
 
     /// Points whose nearest candidate does not clearly beat the next one.
@@ -597,7 +606,7 @@ impl Tracker {
         };
         for (j, uv, score) in alternatives {
             let mut alternative = *targets;
-            alternative.set(j, uv, score);
+            alternative.set(j, uv, self.target_weight(j, score));
             let tentative = self.fit(&alternative, prior, &fit.pose);
             *iterations += tentative.iterations;
             *refits += 1;

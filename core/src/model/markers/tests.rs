@@ -158,3 +158,35 @@ fn a_ring_cut_by_another_part_of_the_hand_is_placed_at_the_part_still_seen() {
         "{seen_px:.2} px vs {whole_px:.2} px"
     );
 }
+
+#[test]
+fn a_ring_found_mostly_hidden_is_flagged_for_its_centroid_lies_far_from_the_model() {
+    let glove = Glove::unique();
+    let seq = render_sequence(&glove, 240, 4, 2);
+    let hand = &seq.hand;
+    let whole = glove.marker_model(hand, true);
+    let mut seeing = whole.clone();
+    let mut px = [(0.0, 0); 2];
+    for (pose, out) in &seq.frames {
+        seeing.see_occluders(hand, &posed(&whole, hand, pose));
+        let kin = posed(&seeing, hand, pose);
+        for m in out.markers.iter().filter(|m| m.area >= 20) {
+            let j = m.joint.index();
+            let flagged = seeing.ring_mostly_hidden(j);
+            if flagged {
+                assert!(matches!(seeing.offsets[j], Offset::Ring { .. }));
+            }
+            let c = nalgebra::Vector2::from(m.centroid.unwrap());
+            let e = &mut px[usize::from(flagged)];
+            e.0 += (seq.camera.project(&kin.markers[j]) - c).norm();
+            e.1 += 1;
+        }
+    }
+    let [(rest, n_rest), (hidden, n_hidden)] = px;
+    let (rest, hidden) = (rest / n_rest as f64, hidden / n_hidden as f64);
+    eprintln!("{n_hidden} mostly hidden rings {hidden:.2} px, {n_rest} others {rest:.2} px");
+    assert!(n_hidden >= 20, "{n_hidden} rings flagged");
+    assert!(hidden > 3.0 * rest, "{hidden:.2} px vs {rest:.2} px");
+    seeing.see_whole();
+    assert!((0..NUM_JOINTS).all(|j| !seeing.ring_mostly_hidden(j)));
+}
