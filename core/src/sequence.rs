@@ -142,6 +142,9 @@ pub struct Observation {
     pub v: f64,
     /// Detector confidence in (0, 1].
     pub score: f64,
+    /// Pixels of the marker's paint, where a detector measured them; 0 for
+    /// listed markers.
+    pub area: f64,
 }
 
 /// A bad value in a sequence: which frame, which field, what is wrong.
@@ -280,6 +283,7 @@ impl Marker {
             u: self.x,
             v: self.y,
             score: self.score.unwrap_or(1.0).max(1e-3),
+            area: 0.0,
         }
     }
 }

@@ -4,12 +4,14 @@
 
 use glovetrack_core::detect::evaluate::{DetectionScore, score_frame};
 use glovetrack_core::detect::{Detector, DetectorConfig, Glove};
-use glovetrack_core::eval::Evaluation;
 use glovetrack_core::render::{RenderConfig, Renderer, random_scene};
 use glovetrack_core::sequence::GloveName;
 use glovetrack_core::synth::{self, SynthConfig};
-use glovetrack_core::track::{Smoothing, track_recording};
-use glovetrack_core::{Camera, HandGeometry, Observation, Tracker, TrackerConfig};
+use glovetrack_core::track::Smoothing;
+use glovetrack_core::{Camera, HandGeometry, TrackerConfig};
+
+mod common;
+use common::track_rendered;
 
 /// Pixels a marker must show to count as visible (as `synth --images`).
 const MIN_VISIBLE_AREA: u32 = 20;
@@ -62,44 +64,6 @@ fn the_simple_glove_thresholds_find_more_markers_than_the_wrist_and_unique_glove
     );
 }
 
-/// Renders `config`'s sequence in the simple glove (each frame's noise
-/// drawn from `frame_seed(i)`) and tracks the detector's candidates with
-/// `smoothing`: the evaluation against the truth.
-fn track_rendered(
-    config: &SynthConfig,
-    frame_seed: impl Fn(usize) -> u64,
-    smoothing: Smoothing,
-) -> glovetrack_core::eval::EvalReport {
-    let seq = synth::generate(config).unwrap();
-    let hand = seq.hand.geometry().unwrap();
-    let glove = Glove::simple();
-    let mut renderer = Renderer::default();
-    let mut detector = Detector::new(&glove, DetectorConfig::default()).unwrap();
-    let frames: Vec<(f64, Vec<Observation>)> = seq
-        .frames
-        .iter()
-        .enumerate()
-        .map(|(i, f)| {
-            let pose = f.truth.as_ref().unwrap().params.to_pose();
-            let render = RenderConfig::default();
-            let out = renderer
-                .render(&seq.camera, &hand, &pose, &glove, &render, frame_seed(i))
-                .unwrap();
-            let found = detector.detect(&out.image.view());
-            (f.t, found.iter().map(|c| c.marker.observation()).collect())
-        })
-        .collect();
-    let mut setup = Tracker::new(seq.camera.clone(), hand.clone(), TrackerConfig::default())
-        .with_markers(&glove.markers);
-    setup.set_marker_model(glove.marker_model(&hand, true));
-    let descriptors = track_recording(&setup, &frames, smoothing);
-    let mut e = Evaluation::default();
-    for (d, f) in descriptors.iter().zip(&seq.frames) {
-        e.add(d, f.truth.as_ref().unwrap());
-    }
-    e.report()
-}
-
 #[test]
 fn a_short_rendered_simple_glove_sequence_is_tracked_from_its_detections_within_twelve_millimetres()
 {
@@ -110,7 +74,7 @@ fn a_short_rendered_simple_glove_sequence_is_tracked_from_its_detections_within_
         ..SynthConfig::default()
     };
     for smoothing in [Smoothing::Depth, Smoothing::Causal] {
-        let r = track_rendered(&config, |i| i as u64, smoothing);
+        let r = track_rendered(&config, |i| i as u64, smoothing, TrackerConfig::default());
         // 10.0 mm steadied and 10.2 mm causal; the glove and wrist
         // thresholds shared with the unique glove gave 12.4 and 13.2.
         assert!(r.mpjpe_mm < 11.5, "{smoothing:?}: {r:?}");
@@ -133,7 +97,12 @@ fn a_finger_reappearing_far_from_its_curl_does_not_throw_the_hand_along_the_view
         proportion_jitter: 0.05,
         ..SynthConfig::default()
     };
-    let r = track_rendered(&config, |i| 944 ^ ((i as u64) << 20), Smoothing::Depth);
+    let r = track_rendered(
+        &config,
+        |i| 944 ^ ((i as u64) << 20),
+        Smoothing::Depth,
+        TrackerConfig::default(),
+    );
     assert!(r.mpjpe_mm < 40.0, "{r:?}");
 }
 

@@ -5,9 +5,13 @@
 use glovetrack_core::detect::{Detector, DetectorConfig, Glove};
 use glovetrack_core::model::{MarkerModel, forward_kinematics};
 use glovetrack_core::render::{RenderConfig, Renderer};
-use glovetrack_core::track::{START_SHAPES, track_smoothed};
+use glovetrack_core::synth::SynthConfig;
+use glovetrack_core::track::{START_SHAPES, Smoothing, track_smoothed};
 use glovetrack_core::{Camera, HandGeometry, Label, Observation, Pose, Tracker, TrackerConfig};
 use nalgebra::{UnitQuaternion, Vector3};
+
+mod common;
+use common::track_rendered;
 
 /// A frame's pose, its detections and the exact projections of the joints
 /// whose markers it shows.
@@ -46,9 +50,10 @@ fn rendered_frames(turn: [f64; 3], frames: usize) -> Vec<RenderedFrame> {
                     u: m.projected[0],
                     v: m.projected[1],
                     score: 1.0,
+                    area: 0.0,
                 })
                 .collect();
-            let detected = found.iter().map(|c| c.marker.observation()).collect();
+            let detected = found.iter().map(|c| c.observation()).collect();
             (pose, detected, exact)
         })
         .collect()
@@ -118,4 +123,33 @@ fn a_smoothed_track_of_surface_markers_reports_its_residual_against_the_surface_
     );
     // Measured against the joints instead, the surface offsets (3-6 px) would dominate.
     assert!(s < c + 1.0, "smoothed RMS {s} px vs causal {c} px");
+}
+
+#[test]
+fn a_hand_riding_its_own_velocity_away_is_brought_back_to_the_depth_its_rings_give() {
+    // Seed 1002 as `synth --images` renders it, 640×480: from frame 118
+    // eight markers explain a pose that drifts away along the view ray, up
+    // to 18 % too far at a fraction of a pixel RMS. The rings' areas say
+    // how far the hand is. Measured over the 140 frames: 13.3 mm with the
+    // check, 20.6 mm without.
+    let config = SynthConfig {
+        frames: 140,
+        seed: 1002,
+        ..SynthConfig::default()
+    };
+    let error = |tolerance: f64| {
+        let mut tracker = TrackerConfig::default();
+        tracker.status.ring_size_tolerance = tolerance;
+        let frame_seed = |i: usize| 1002 ^ ((i as u64) << 20);
+        track_rendered(&config, frame_seed, Smoothing::Depth, tracker).mpjpe_mm
+    };
+    let (checked, unchecked) = (
+        error(TrackerConfig::default().status.ring_size_tolerance),
+        error(0.0),
+    );
+    eprintln!("{checked:.1} mm with the size check, {unchecked:.1} mm without");
+    assert!(
+        checked < 0.8 * unchecked,
+        "{checked:.1} mm with the size check, {unchecked:.1} mm without"
+    );
 }

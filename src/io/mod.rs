@@ -133,7 +133,7 @@ impl FrameSources {
         Ok(detector
             .detect(&image.view())
             .iter()
-            .map(|c| c.marker.observation())
+            .map(|c| c.observation())
             .collect())
     }
 }

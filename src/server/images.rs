@@ -212,7 +212,7 @@ pub fn decode_and_detect(
     Ok(detector
         .detect(&decoded.view())
         .iter()
-        .map(|c| c.marker.observation())
+        .map(|c| c.observation())
         .collect())
 }
 

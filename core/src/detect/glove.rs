@@ -327,6 +327,15 @@ impl Glove {
         }
     }
 
+    /// Width along the bone of a ring's centre colour: one band on a unique
+    /// glove (joint-type bands either side), three on a simple one.
+    pub fn ring_paint_width(&self) -> f64 {
+        match self.kind {
+            GloveKind::Unique => self.band_width,
+            GloveKind::Simple => 3.0 * self.band_width,
+        }
+    }
+
     /// The points this glove's marker centroids measure on `hand`: its
     /// `marker_placement`, or else the surface when they come from
     /// `images` and the joints when they come as marker lists.
@@ -340,6 +349,7 @@ impl Glove {
             MarkerPlacement::Joints => MarkerModel::on_joints(),
             MarkerPlacement::Surface => {
                 MarkerModel::on_surface(hand, &self.surface, self.band_width, self.cap_length())
+                    .with_ring_paint_width(self.ring_paint_width())
             }
         }
     }

@@ -21,7 +21,7 @@ pub use image::{ImageError, ImageView, PixelFormat, RgbImage};
 pub use regions::{Labeller, Region};
 
 use crate::model::Joint;
-use crate::sequence::Marker;
+use crate::sequence::{Marker, Observation};
 use classify::{CLASS_MASK, DARK, FIRST_COLOUR};
 
 /// Every threshold of the detector. Defaults follow SPEC §4 (thesis values
@@ -217,6 +217,16 @@ pub struct Candidate {
     pub marker: Marker,
     /// Pixels of the centre (finger- or wrist-colour) region.
     pub area: u32,
+}
+
+impl Candidate {
+    /// This candidate as a tracker observation, its area included.
+    pub fn observation(&self) -> Observation {
+        Observation {
+            area: f64::from(self.area),
+            ..self.marker.observation()
+        }
+    }
 }
 
 /// What the ray walk found past a region's edge (for tuning tools).

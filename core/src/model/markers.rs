@@ -157,6 +157,10 @@ pub struct MarkerModel {
     /// [`MarkerModel::see_occluders`] found in view (all unless it looked).
     #[serde(skip, default = "all_samples_seen")]
     band_samples_seen: [u8; NUM_JOINTS],
+    /// Width along the bone of a ring's paint that a detector's area
+    /// counts, metres (0: unknown).
+    #[serde(default)]
+    ring_paint_width: f64,
 }
 
 fn whole_bands() -> [[f64; 2]; NUM_JOINTS] {
@@ -181,11 +185,14 @@ impl MarkerModel {
             caps: [[[0.0; 2]; CAP_TABLE]; 5],
             band_views: whole_bands(),
             band_samples_seen: all_samples_seen(),
+            ring_paint_width: 0.0,
         }
     }
 
     /// Markers on the surface of a glove of this shape worn on `hand`:
     /// bands `band_width` wide, fingertip caps `cap_length` long (metres).
+    /// A ring's paint is taken to be one band wide
+    /// ([`MarkerModel::with_ring_paint_width`] says otherwise).
     pub fn on_surface(
         hand: &HandGeometry,
         surface: &GloveSurface,
@@ -225,6 +232,16 @@ impl MarkerModel {
             caps,
             band_views: whole_bands(),
             band_samples_seen: all_samples_seen(),
+            ring_paint_width: band_width,
+        }
+    }
+
+    /// This model with a ring's paint `width` along the bone: what a
+    /// detector's area counts of it ([`MarkerModel::ring_area`]).
+    pub fn with_ring_paint_width(self, width: f64) -> MarkerModel {
+        MarkerModel {
+            ring_paint_width: width,
+            ..self
         }
     }
 
@@ -446,6 +463,26 @@ impl MarkerModel {
     pub fn ring_mostly_hidden(&self, j: usize) -> bool {
         matches!(self.offsets[j], Offset::Ring { .. })
             && (self.band_samples_seen[j] as usize) < MIN_BAND_SAMPLES_SEEN
+    }
+
+    /// Projected area of point `j`'s ring paint over `fx·fy` (so in pixels
+    /// once multiplied by them), for a ring seen whole and from the side
+    /// (its axis at least `min_sine` across the view ray): `2·r·w·sin θ / z²`.
+    /// `None` for other markers, a ring seen end on or mostly hidden, or
+    /// an unknown paint width.
+    pub fn ring_area(&self, j: usize, kin: &Kinematics, min_sine: f64) -> Option<f64> {
+        if self.ring_paint_width <= 0.0
+            || self.ring_mostly_hidden(j)
+            || !matches!(self.offsets[j], Offset::Ring { .. })
+        {
+            return None;
+        }
+        let band = self.band(j, kin)?;
+        let z = band.centre.z;
+        let ray = band.centre.try_normalize(1e-12)?;
+        let sine = band.axis.cross(&ray).norm();
+        (z > 0.0 && sine >= min_sine)
+            .then(|| 2.0 * band.radius * self.ring_paint_width * sine / (z * z))
     }
 
     /// Forgets what [`MarkerModel::see_occluders`] found: every band whole.

@@ -277,6 +277,23 @@ pub struct StatusConfig {
     /// 7.85 mm with 4 % of the frames `uncertain` (2.5 times: 7.93 mm and
     /// 5.6 %; 6 times: 8.16 mm).
     pub uncertain_noise_ratio: f64,
+    /// A fit puts the hand at a depth its rings' areas contradict by more
+    /// than this share (the median, over rings seen whole from the side,
+    /// of the depth each one's area gives): it is tried again at their
+    /// depth and moved there if the markers allow, its motion restarted.
+    /// With few markers a wrong pose can explain them at the wrong depth
+    /// and ride its own velocity away; the areas say how far away the hand
+    /// is. On 36 tuning renders (20 at 640×480, 16 at 1280×720) the depth
+    /// the rings give was within 5 % of the truth on most frames, and MPJPE
+    /// went 8.87 → 8.66 and 9.30 → 8.59 mm (0.1: 8.82 and 8.49; 0.15: 8.62
+    /// and 8.74). 0 turns the check off.
+    pub ring_size_tolerance: f64,
+    /// Rings the check needs before it speaks.
+    pub ring_size_min_rings: usize,
+    /// A whole ring's detected area over the model's `2·r·w·sin θ·f²/z²`
+    /// (paint width `w` along the bone, the finger's radius `r`): about 1
+    /// on the renders.
+    pub ring_area_scale: f64,
     /// Marker RMS above this is `lost`.
     pub lost_rms_mm: f64,
     /// How long the hand may go without enough markers before it is `lost`, seconds.
@@ -299,6 +316,9 @@ impl Default for StatusConfig {
             rejected_share: 0.25,
             uncertain_rms_mm: 7.0,
             uncertain_noise_ratio: 4.0,
+            ring_size_tolerance: 0.12,
+            ring_size_min_rings: 3,
+            ring_area_scale: 1.0,
             lost_rms_mm: 20.0,
             max_coast: 0.5,
         }

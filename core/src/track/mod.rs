@@ -47,6 +47,12 @@ const HIDDEN_RETRY_FRAMES: u64 = 5;
 /// Standard deviation that stands for "not held" in a motion term, radians or metres.
 const UNHELD_SIGMA: f64 = 1e3;
 
+/// Rings seen more end on than this sine (axis against view ray) give no size.
+const MIN_RING_SINE: f64 = 0.6;
+
+/// Rings smaller than this, pixels, give no size.
+const MIN_RING_AREA_PX: f64 = 20.0;
+
 /// Candidates per point beyond which the rest are ignored (by score).
 const MAX_CANDIDATES: usize = 8;
 
@@ -109,6 +115,8 @@ struct Scratch {
     finger_choices: [FingerChoice; 5],
     /// Fingers this frame's targets do not take for hidden ([`Targets::not_hidden`]).
     not_hidden: [bool; 5],
+    /// The frame's observations: pixel and area.
+    observed: Vec<(Vector2<f64>, f64)>,
 }
 
 fn every_point_marked() -> [bool; NUM_JOINTS] {
@@ -277,6 +285,12 @@ impl Tracker {
         s.counts = [0; NUM_JOINTS];
         s.fingers.iter_mut().for_each(FingerCandidates::clear);
         s.finger_choices = Default::default();
+        s.observed.clear();
+        s.observed.extend(
+            observations
+                .iter()
+                .map(|o| (Vector2::new(o.u, o.v), o.area)),
+        );
         for (i, o) in observations.iter().enumerate() {
             let joint = match o.label {
                 Label::Joint(joint) => joint,
@@ -493,6 +507,7 @@ impl Tracker {
         if outcome.restarted {
             self.explain_hidden(&mut outcome, None);
         }
+        self.check_size(&mut outcome, prior);
         Some(outcome)
     }
 
@@ -538,7 +553,74 @@ impl Tracker {
         let mut outcome = Outcome::new(fit, targets, iterations, refits, None);
         self.reject_outliers(&mut outcome, None);
         self.explain_hidden(&mut outcome, None);
+        self.check_size(&mut outcome, None);
         Some(outcome)
+    }
+
+    /// How much farther the fit puts the hand than its rings' areas say:
+    /// the median, over the rings seen whole from the side, of the fitted
+    /// depth over the depth at which the ring would show the area it has.
+    fn size_ratio(&self, pose: &Pose, targets: &Targets) -> Option<f64> {
+        let c = &self.config.status;
+        let mut kin = Kinematics::default();
+        kin.update(&self.hand, pose);
+        let pixels = self.camera.fx * self.camera.fy * c.ring_area_scale;
+        let mut ratios = [0.0; NUM_JOINTS];
+        let mut n = 0;
+        for j in (0..NUM_JOINTS).filter(|&j| targets.has(j)) {
+            let Some(model) = self.marker_model.ring_area(j, &kin, MIN_RING_SINE) else {
+                continue;
+            };
+            // The target is a copy of its observation's pixel.
+            let area = self.scratch.observed.iter().find(|o| o.0 == targets.uv[j]);
+            if let Some(&(_, area)) = area.filter(|o| o.1 >= MIN_RING_AREA_PX) {
+                ratios[n] = (area / (model * pixels)).sqrt();
+                n += 1;
+            }
+        }
+        if n < c.ring_size_min_rings.max(1) {
+            return None;
+        }
+        let r = &mut ratios[..n];
+        r.sort_by(f64::total_cmp);
+        Some(if n % 2 == 1 {
+            r[n / 2]
+        } else {
+            0.5 * (r[n / 2 - 1] + r[n / 2])
+        })
+    }
+
+    /// A fit whose depth its rings' areas contradict is tried again at the
+    /// depth they give ([`StatusConfig::ring_size_tolerance`]).
+    fn check_size(&mut self, outcome: &mut Outcome, prior: Option<&Prior>) {
+        let tolerance = self.config.status.ring_size_tolerance;
+        if tolerance <= 0.0 {
+            return;
+        }
+        let Some(ratio) = self.size_ratio(&outcome.fit.pose, &outcome.targets) else {
+            return;
+        };
+        if ratio.ln().abs() < tolerance.ln_1p() {
+            return;
+        }
+        // Along the ray through the wrist, which keeps the hand's place in the image.
+        let mut start = outcome.fit.pose;
+        start.position /= ratio;
+        let moved = prior.map(|p| Prior {
+            pose: start,
+            sigma: p.sigma,
+        });
+        let refit = self.fit(&outcome.targets, moved.as_ref(), &start);
+        outcome.iterations += refit.iterations;
+        outcome.refits += 1;
+        let Some(after) = self.size_ratio(&refit.pose, &outcome.targets) else {
+            return;
+        };
+        if !self.misfit(&refit) && after.ln().abs() < ratio.ln().abs() {
+            outcome.fit = refit;
+            // The velocity that carried the fit off is no speed to go on at.
+            outcome.restarted = true;
+        }
     }
 
     /// Re-sorts the fingers' candidates by the fitted projection and refits

@@ -47,6 +47,7 @@ fn markers(
                 u: uv.x + noise * rng.random_range(-1.0..1.0),
                 v: uv.y + noise * rng.random_range(-1.0..1.0),
                 score: 1.0,
+                area: 0.0,
             }
         })
         .collect()
@@ -534,6 +535,7 @@ fn a_wrist_band_pulled_by_the_light_moves_the_hand_less_than_its_rings_would() {
                         u: uv.x + shift,
                         v: uv.y,
                         score: 1.0,
+                        area: 0.0,
                     }
                 })
                 .collect();
@@ -593,7 +595,7 @@ fn hidden_point_errors(glove: &crate::detect::Glove, seeds: u64, frames: usize) 
                 detector
                     .detect(&out.image.view())
                     .iter()
-                    .map(|c| c.marker.observation())
+                    .map(|c| c.observation())
                     .collect()
             })
             .collect();

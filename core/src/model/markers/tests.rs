@@ -190,3 +190,32 @@ fn a_ring_found_mostly_hidden_is_flagged_for_its_centroid_lies_far_from_the_mode
     seeing.see_whole();
     assert!((0..NUM_JOINTS).all(|j| !seeing.ring_mostly_hidden(j)));
 }
+
+#[test]
+fn a_ring_seen_whole_from_the_side_shows_the_area_the_model_gives() {
+    for glove in [Glove::unique(), Glove::simple()] {
+        let seq = render_sequence(&glove, 120, 5, 2);
+        let hand = &seq.hand;
+        let mut model = glove.marker_model(hand, true);
+        let f2 = seq.camera.fx * seq.camera.fy;
+        let mut ratios = Vec::new();
+        for (pose, out) in &seq.frames {
+            let kin = posed(&model, hand, pose);
+            model.see_occluders(hand, &kin);
+            for m in out.markers.iter().filter(|m| m.area >= 20) {
+                if let Some(area) = model.ring_area(m.joint.index(), &kin, 0.6) {
+                    ratios.push(f64::from(m.area) / (area * f2));
+                }
+            }
+        }
+        ratios.sort_by(f64::total_cmp);
+        let median = ratios[ratios.len() / 2];
+        eprintln!(
+            "{}: {} rings, area over the model's: median {median:.2}",
+            glove.name,
+            ratios.len()
+        );
+        assert!(ratios.len() >= 100, "{} rings", ratios.len());
+        assert!((0.85..1.2).contains(&median), "{median:.2}");
+    }
+}
