@@ -127,29 +127,64 @@ fn a_cap_seen_from_the_side_leans_toward_the_camera_and_sits_behind_the_tip() {
     assert!(lookup(&cap_table(radius, 0.012), 0.0).0[0] < side[0]);
 }
 
-#[test]
-fn a_ring_cut_by_another_part_of_the_hand_is_placed_at_the_part_still_seen() {
+/// A rendered marker of at least 20 px, for the ring tests.
+struct SeenMarker<'a> {
+    camera: &'a Camera,
+    /// The frame's true pose with every ring taken whole, and with what
+    /// hides the rings there found by `seeing`.
+    whole: &'a Kinematics,
+    seen: &'a Kinematics,
+    seeing: &'a MarkerModel,
+    joint: usize,
+    /// The centroid of its paint in the render, pixels.
+    centroid: nalgebra::Vector2<f64>,
+}
+
+impl SeenMarker<'_> {
+    /// Pixels from the paint's centroid to where the model puts the marker.
+    fn miss(&self, kin: &Kinematics) -> f64 {
+        (self.camera.project(&kin.markers[self.joint]) - self.centroid).norm()
+    }
+}
+
+/// Calls `visit` with each marker of the unique glove's test renders, and
+/// returns the seeing model as the last frame left it.
+fn visit_seen_markers(mut visit: impl FnMut(&SeenMarker)) -> MarkerModel {
     let glove = Glove::unique();
     let seq = render_sequence(&glove, 240, 4, 2);
     let hand = &seq.hand;
     let whole = glove.marker_model(hand, true);
     let mut seeing = whole.clone();
-    let (mut whole_px, mut seen_px, mut cut) = (0.0, 0.0, 0);
     for (pose, out) in &seq.frames {
         seeing.see_occluders(hand, &posed(&whole, hand, pose));
         let (a, b) = (posed(&whole, hand, pose), posed(&seeing, hand, pose));
         for m in out.markers.iter().filter(|m| m.area >= 20) {
-            let j = m.joint.index();
-            let c = nalgebra::Vector2::from(m.centroid.unwrap());
-            if seeing.band_views[j] == WHOLE_BAND {
-                assert_eq!(a.markers[j], b.markers[j]);
-                continue;
-            }
-            cut += 1;
-            whole_px += (seq.camera.project(&a.markers[j]) - c).norm();
-            seen_px += (seq.camera.project(&b.markers[j]) - c).norm();
+            visit(&SeenMarker {
+                camera: &seq.camera,
+                whole: &a,
+                seen: &b,
+                seeing: &seeing,
+                joint: m.joint.index(),
+                centroid: nalgebra::Vector2::from(m.centroid.unwrap()),
+            });
         }
     }
+    seeing
+}
+
+#[test]
+fn a_ring_cut_by_another_part_of_the_hand_is_placed_at_the_part_still_seen() {
+    let (mut whole_px, mut seen_px, mut cut) = (0.0, 0.0, 0);
+    visit_seen_markers(|m| {
+        let j = m.joint;
+        if m.seeing.band_views[j] == WHOLE_BAND {
+            assert_eq!(m.whole.markers[j], m.seen.markers[j]);
+            return;
+        }
+        cut += 1;
+        whole_px += m.miss(m.whole);
+        seen_px += m.miss(m.seen);
+    });
     let (whole_px, seen_px) = (whole_px / cut as f64, seen_px / cut as f64);
     eprintln!("{cut} rings cut: {whole_px:.2} px whole, {seen_px:.2} px seen");
     assert!(cut >= 30, "{cut} rings cut");
@@ -161,27 +196,16 @@ fn a_ring_cut_by_another_part_of_the_hand_is_placed_at_the_part_still_seen() {
 
 #[test]
 fn a_ring_found_mostly_hidden_is_flagged_for_its_centroid_lies_far_from_the_model() {
-    let glove = Glove::unique();
-    let seq = render_sequence(&glove, 240, 4, 2);
-    let hand = &seq.hand;
-    let whole = glove.marker_model(hand, true);
-    let mut seeing = whole.clone();
     let mut px = [(0.0, 0); 2];
-    for (pose, out) in &seq.frames {
-        seeing.see_occluders(hand, &posed(&whole, hand, pose));
-        let kin = posed(&seeing, hand, pose);
-        for m in out.markers.iter().filter(|m| m.area >= 20) {
-            let j = m.joint.index();
-            let flagged = seeing.ring_mostly_hidden(j);
-            if flagged {
-                assert!(matches!(seeing.offsets[j], Offset::Ring { .. }));
-            }
-            let c = nalgebra::Vector2::from(m.centroid.unwrap());
-            let e = &mut px[usize::from(flagged)];
-            e.0 += (seq.camera.project(&kin.markers[j]) - c).norm();
-            e.1 += 1;
+    let mut seeing = visit_seen_markers(|m| {
+        let flagged = m.seeing.ring_mostly_hidden(m.joint);
+        if flagged {
+            assert!(matches!(m.seeing.offsets[m.joint], Offset::Ring { .. }));
         }
-    }
+        let e = &mut px[usize::from(flagged)];
+        e.0 += m.miss(m.seen);
+        e.1 += 1;
+    });
     let [(rest, n_rest), (hidden, n_hidden)] = px;
     let (rest, hidden) = (rest / n_rest as f64, hidden / n_hidden as f64);
     eprintln!("{n_hidden} mostly hidden rings {hidden:.2} px, {n_rest} others {rest:.2} px");
