@@ -292,7 +292,7 @@ pub struct StatusConfig {
     pub ring_size_min_rings: usize,
     /// A whole ring's detected area over the model's `2·r·w·sin θ·f²/z²`
     /// (paint width `w` along the bone, the finger's radius `r`): about 1
-    /// on the renders.
+    /// on the renders. Not positive: the check is off.
     pub ring_area_scale: f64,
     /// Marker RMS above this is `lost`.
     pub lost_rms_mm: f64,

@@ -562,9 +562,12 @@ impl Tracker {
     /// depth over the depth at which the ring would show the area it has.
     fn size_ratio(&self, pose: &Pose, targets: &Targets) -> Option<f64> {
         let c = &self.config.status;
+        let pixels = self.camera.fx * self.camera.fy * c.ring_area_scale;
+        if !(pixels.is_finite() && pixels > 0.0) {
+            return None;
+        }
         let mut kin = Kinematics::default();
         kin.update(&self.hand, pose);
-        let pixels = self.camera.fx * self.camera.fy * c.ring_area_scale;
         let mut ratios = [0.0; NUM_JOINTS];
         let mut n = 0;
         for j in (0..NUM_JOINTS).filter(|&j| targets.has(j)) {
