@@ -137,16 +137,16 @@ fn a_hand_riding_its_own_velocity_away_is_brought_back_to_the_depth_its_rings_gi
         seed: 1002,
         ..SynthConfig::default()
     };
-    let error = |tolerance: f64| {
+    let error = |change: fn(&mut TrackerConfig)| {
         let mut tracker = TrackerConfig::default();
-        tracker.status.ring_size_tolerance = tolerance;
+        change(&mut tracker);
         let frame_seed = |i: usize| 1002 ^ ((i as u64) << 20);
         track_rendered(&config, frame_seed, Smoothing::Depth, tracker).mpjpe_mm
     };
-    let (checked, unchecked) = (
-        error(TrackerConfig::default().status.ring_size_tolerance),
-        error(0.0),
-    );
+    let checked = error(|_| {});
+    let unchecked = error(|c| c.status.ring_size_tolerance = 0.0);
+    // An area scale that means nothing turns the check off too.
+    assert_eq!(error(|c| c.status.ring_area_scale = 0.0), unchecked);
     eprintln!("{checked:.1} mm with the size check, {unchecked:.1} mm without");
     assert!(
         checked < 0.8 * unchecked,
