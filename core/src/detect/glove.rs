@@ -347,10 +347,13 @@ impl Glove {
         };
         match self.marker_placement.unwrap_or(default) {
             MarkerPlacement::Joints => MarkerModel::on_joints(),
-            MarkerPlacement::Surface => {
-                MarkerModel::on_surface(hand, &self.surface, self.band_width, self.cap_length())
-                    .with_ring_paint_width(self.ring_paint_width())
-            }
+            MarkerPlacement::Surface => MarkerModel::on_surface(
+                hand,
+                &self.surface,
+                self.band_width,
+                self.ring_paint_width(),
+                self.cap_length(),
+            ),
         }
     }
 

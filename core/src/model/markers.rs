@@ -190,13 +190,14 @@ impl MarkerModel {
     }
 
     /// Markers on the surface of a glove of this shape worn on `hand`:
-    /// bands `band_width` wide, fingertip caps `cap_length` long (metres).
-    /// A ring's paint is taken to be one band wide
-    /// ([`MarkerModel::with_ring_paint_width`] says otherwise).
+    /// bands `band_width` wide, a ring's paint `ring_paint_width` wide along
+    /// the bone (what a detector's area counts of it, see
+    /// [`MarkerModel::ring_area`]), fingertip caps `cap_length` long (metres).
     pub fn on_surface(
         hand: &HandGeometry,
         surface: &GloveSurface,
         band_width: f64,
+        ring_paint_width: f64,
         cap_length: f64,
     ) -> MarkerModel {
         let hl = hand.hand_length();
@@ -232,16 +233,7 @@ impl MarkerModel {
             caps,
             band_views: whole_bands(),
             band_samples_seen: all_samples_seen(),
-            ring_paint_width: band_width,
-        }
-    }
-
-    /// This model with a ring's paint `width` along the bone: what a
-    /// detector's area counts of it ([`MarkerModel::ring_area`]).
-    pub fn with_ring_paint_width(self, width: f64) -> MarkerModel {
-        MarkerModel {
-            ring_paint_width: width,
-            ..self
+            ring_paint_width,
         }
     }
 
