@@ -667,3 +667,50 @@ fn a_hand_in_lasting_trouble_is_not_searched_for_from_scratch_on_every_frame() {
         1e3 * searching.1
     );
 }
+
+#[test]
+fn a_ring_the_prediction_shows_mostly_hidden_weighs_less_in_the_fit() {
+    let glove = crate::detect::Glove::unique();
+    let seq = crate::render::render_sequence(&glove, 240, 4, 2);
+    let mut tracker = Tracker::new(
+        seq.camera.clone(),
+        seq.hand.clone(),
+        TrackerConfig::default(),
+    );
+    tracker.set_marker_model(glove.marker_model(&seq.hand, true));
+    let c = TrackerConfig::default().correspondence;
+    let mut flagged = 0;
+    for (pose, _) in &seq.frames {
+        tracker.see_occluders(pose);
+        let projected = tracker.project_all(pose);
+        let observations: Vec<Observation> = Joint::ALL
+            .iter()
+            .map(|&j| Observation {
+                label: Label::Joint(j),
+                u: projected[j.index()].x,
+                v: projected[j.index()].y,
+                score: 0.8,
+                area: 0.0,
+            })
+            .collect();
+        tracker.gather(&observations);
+        let targets = tracker.choose(Some(&projected));
+        for j in 0..NUM_JOINTS {
+            let hidden = tracker.marker_model.ring_mostly_hidden(j);
+            flagged += usize::from(hidden);
+            // An image's wrist band counts for less on its own account.
+            let score = if j == 0 {
+                0.8 * c.image_wrist_weight
+            } else {
+                0.8
+            };
+            let want = if hidden {
+                score * c.mostly_hidden_ring_weight
+            } else {
+                score
+            };
+            assert!((targets.weight[j] - want).abs() < 1e-12, "point {j}");
+        }
+    }
+    assert!(flagged >= 20, "{flagged} rings flagged");
+}
