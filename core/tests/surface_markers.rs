@@ -130,8 +130,8 @@ fn a_hand_riding_its_own_velocity_away_is_brought_back_to_the_depth_its_rings_gi
     // Seed 1002 as `synth --images` renders it, 640×480: from frame 118
     // eight markers explain a pose that drifts away along the view ray, up
     // to 18 % too far at a fraction of a pixel RMS. The rings' areas say
-    // how far the hand is. Measured over the 140 frames: 13.3 mm with the
-    // check, 20.6 mm without.
+    // how far the hand is. Measured over the 140 frames: 11.9 mm with the
+    // check, 15.0 mm without.
     let config = SynthConfig {
         frames: 140,
         seed: 1002,

@@ -13,8 +13,10 @@
 //! [`MarkerModel::jacobian`] differentiates that too.
 //!
 //! A finger or the palm across part of a ring moves the centroid of its
-//! paint toward the part still seen. [`MarkerModel::see_occluders`] finds,
-//! for a pose near the truth (the tracker's prediction), which part that is.
+//! paint toward the part still seen, and a bent joint buries the inside of
+//! its ring and spreads the sides along both bones.
+//! [`MarkerModel::see_occluders`] finds, for a pose near the truth (the
+//! tracker's prediction), where that leaves the paint's centroid.
 
 use nalgebra::{SMatrix, Vector3};
 use serde::{Deserialize, Serialize};
@@ -28,8 +30,9 @@ use super::occlusion;
 /// visible half lies toward the camera: ∫cos²φ / ∫cosφ over the facing half.
 const BAND_CENTROID_SHARE: f64 = std::f64::consts::FRAC_PI_4;
 
-/// A band seen whole: its centroid toward the camera, not sideways.
-const WHOLE_BAND: [f64; 2] = [BAND_CENTROID_SHARE, 0.0];
+/// A band seen whole: its centroid toward the camera, not sideways, not
+/// along its axis.
+const WHOLE_BAND: [f64; 3] = [BAND_CENTROID_SHARE, 0.0, 0.0];
 
 /// Points across a band's facing half at which [`MarkerModel::see_occluders`]
 /// asks what hides it.
@@ -41,6 +44,15 @@ const BAND_SAMPLES: usize = 9;
 /// point by up to its radius (640×480 renders, seeds 911–918: applied from
 /// 1, 5, 7 and 8 of 9 samples seen, 11.6, 10.3, 9.8 and 10.9 mm).
 const MIN_BAND_SAMPLES_SEEN: usize = 7;
+
+/// Bend beyond which a ring's paint is found by sampling the surface where
+/// its bones meet (radians): below it the straight band's centroid is as
+/// close (0.2–0.5 px on 640×480 renders) and costs nothing.
+const MIN_BENT_RING: f64 = 0.4;
+
+/// Samples of a bent ring's paint per tube and on the knuckle between them:
+/// around the bone, and along it across the paint.
+const PAINT_SAMPLES: [usize; 2] = [12, 3];
 
 /// Entries of a cap's centroid table over the cosine between the bone and
 /// the view ray, from −1 to 1.
@@ -128,8 +140,15 @@ enum Offset {
     None,
     /// A fixed vector in the hand frame (a disc on the back of the palm), metres.
     Hand { offset: [f64; 3] },
-    /// A band round the bone's bisector at the joint, seen from the camera.
-    Ring { radius: f64 },
+    /// A band round the bone's bisector at the joint, seen from the camera,
+    /// painted on the tubes of the bone before the joint (`radius`, whose
+    /// round end makes the knuckle) and after it (`distal_radius`; 0 in
+    /// models saved before it was kept: as `radius`).
+    Ring {
+        radius: f64,
+        #[serde(default)]
+        distal_radius: f64,
+    },
     /// A band round the forearm, `along` the hand's x axis from the wrist.
     Wrist { along: f64, radius: f64 },
     /// A cap over the fingertip of chain `chain` (see [`MarkerModel::caps`]).
@@ -148,11 +167,12 @@ pub struct MarkerModel {
     /// The fingertip caps' centroids, per chain.
     caps: [CapTable; 5],
     /// Per ring and band, the projected-area centroid of the part the
-    /// camera sees, as shares of its radius: toward the camera and sideways
-    /// (along `axis × toward`). [`WHOLE_BAND`] unless
-    /// [`MarkerModel::see_occluders`] found a finger or the palm across it.
+    /// camera sees, as shares of its radius: toward the camera, sideways
+    /// (along `axis × toward`) and along the axis. [`WHOLE_BAND`] unless
+    /// [`MarkerModel::see_occluders`] found a finger or the palm across it
+    /// or the ring's joint bent.
     #[serde(skip, default = "whole_bands")]
-    band_views: [[f64; 2]; NUM_JOINTS],
+    band_views: [[f64; 3]; NUM_JOINTS],
     /// Per ring and band, how many of its facing half's samples
     /// [`MarkerModel::see_occluders`] found in view (all unless it looked).
     #[serde(skip, default = "all_samples_seen")]
@@ -163,7 +183,7 @@ pub struct MarkerModel {
     ring_paint_width: f64,
 }
 
-fn whole_bands() -> [[f64; 2]; NUM_JOINTS] {
+fn whole_bands() -> [[f64; 3]; NUM_JOINTS] {
     [WHOLE_BAND; NUM_JOINTS]
 }
 
@@ -224,6 +244,7 @@ impl MarkerModel {
                 // Where two tubes meet the joint lies in the nearer bone's round end.
                 _ => Offset::Ring {
                     radius: surface.bone_radius(finger, segment - 1) * hl,
+                    distal_radius: surface.bone_radius(finger, segment) * hl,
                 },
             }
         });
@@ -255,8 +276,8 @@ impl MarkerModel {
                 Offset::Ring { .. } | Offset::Wrist { .. } => {
                     let band = self.band(j, kin).unwrap_or_else(|| unreachable!());
                     let (toward, sideways) = band.directions(&to_camera);
-                    let [t, s] = self.band_views[j];
-                    band.centre + (toward * t + sideways * s) * band.radius
+                    let [t, s, a] = self.band_views[j];
+                    band.centre + (toward * t + sideways * s + band.axis * a) * band.radius
                 }
                 Offset::Cap { chain } => {
                     let axis = (x - p[j - 1])
@@ -318,11 +339,11 @@ impl MarkerModel {
                 let band = self.band(j, kin)?;
                 let d_axis = self.band_axis_derivative(j, kin, &dx)?;
                 let across = Across::new(&band.axis, &to_camera)?;
-                let [t, s] = self.band_views[j];
+                let [t, s, a] = self.band_views[j];
                 let along = match self.offsets[j] {
                     Offset::Wrist { along, .. } => along,
                     _ => 0.0,
-                };
+                } + a * band.radius;
                 for k in 0..SPARSE_COLUMNS {
                     let (a, da) = (band.axis, d_axis[k]);
                     let d_toward = across.derivative(&a, &da, &to_camera, &d_to_camera(k));
@@ -441,8 +462,13 @@ impl MarkerModel {
                 }
             }
             self.band_samples_seen[j] = shown as u8;
-            self.band_views[j] = if (MIN_BAND_SAMPLES_SEEN..BAND_SAMPLES).contains(&shown) {
-                [t / area, s / area]
+            let bent = (shown >= MIN_BAND_SAMPLES_SEEN)
+                .then(|| self.bent_ring_paint(j, kin, &band, &occluders))
+                .flatten();
+            self.band_views[j] = if let Some(offset) = bent {
+                [toward, sideways, band.axis].map(|d| offset.dot(&d) / band.radius)
+            } else if (MIN_BAND_SAMPLES_SEEN..BAND_SAMPLES).contains(&shown) {
+                [t / area, s / area, 0.0]
             } else {
                 WHOLE_BAND
             };
@@ -483,11 +509,140 @@ impl MarkerModel {
         self.band_samples_seen = all_samples_seen();
     }
 
+    /// Where the paint of point `j`'s ring that the camera sees lies from
+    /// its joint, for a joint bent more than [`MIN_BENT_RING`]; `None` for a
+    /// straighter one, other markers or an unknown paint width. Samples the
+    /// surface the renderer paints: a slab of the paint's width across the
+    /// bisector, on the two bones' tubes and the knuckle between them, each
+    /// sample weighed by its projected area and dropped where the tubes
+    /// bury or hide it or `occluders` do. On 640×480 renders the straight
+    /// band missed the paint of whole rings bent past 1.2 rad by 2.9 px on
+    /// the simple glove (three bands wide) and 1.1 px on the unique one;
+    /// this misses by 1.0 and 0.8 px.
+    fn bent_ring_paint(
+        &self,
+        j: usize,
+        kin: &Kinematics,
+        band: &Band,
+        occluders: &occlusion::Occluders,
+    ) -> Option<Vector3<f64>> {
+        let Offset::Ring {
+            radius,
+            distal_radius,
+        } = self.offsets[j]
+        else {
+            return None;
+        };
+        let p = &kin.points;
+        let c = p[j];
+        let before = (c - p[j - 1]).try_normalize(1e-12)?;
+        let after = (p[j + 1] - c).try_normalize(1e-12)?;
+        let cos_half = before.dot(&band.axis);
+        if self.ring_paint_width <= 0.0 || cos_half > (0.5 * MIN_BENT_RING).cos() {
+            return None;
+        }
+        let cos_half = cos_half.max(0.3);
+        let dir = band.axis;
+        let half = 0.5 * self.ring_paint_width;
+        let radii = [
+            radius,
+            if distal_radius > 0.0 {
+                distal_radius
+            } else {
+                radius
+            },
+        ];
+        // Inside a bone's tube (the one before the joint ends in a ball at it).
+        let inside_before = |q: &Vector3<f64>| {
+            let d = q - c;
+            let s = -d.dot(&before);
+            (d + before * s.max(0.0)).norm() < radii[0] * (1.0 - 1e-6)
+        };
+        let inside_after = |q: &Vector3<f64>| {
+            let d = q - c;
+            let s = d.dot(&after);
+            s > 0.0 && (d - after * s).norm() < radii[1] * (1.0 - 1e-6)
+        };
+        let (mut sum, mut weight) = (Vector3::zeros(), 0.0);
+        let mut add = |q: Vector3<f64>, normal: Vector3<f64>, area: f64, r: f64| {
+            let facing = -normal.dot(&q) / q.norm();
+            if facing <= 0.0 {
+                return;
+            }
+            // The sight line leaves the surface: the two tubes may still cross it.
+            let lifted = q + normal * (0.05 * r);
+            let camera = Vector3::zeros();
+            if segment_distance(&lifted, &camera, &p[j - 1], &c) < radii[0]
+                || segment_distance(&lifted, &camera, &c, &p[j + 1]) < radii[1]
+                || !occluders.sees_paint(j, &q)
+            {
+                return;
+            }
+            sum += q * (area * facing);
+            weight += area * facing;
+        };
+        let [around, along] = PAINT_SAMPLES;
+        let step = std::f64::consts::TAU / around as f64;
+        // The tubes: for each angle round the bone, the stretch of it inside the slab.
+        for (bone, sign, r, length) in [
+            (before, -1.0, radii[0], (c - p[j - 1]).norm()),
+            (after, 1.0, radii[1], (p[j + 1] - c).norm()),
+        ] {
+            let n1 = perpendicular(&bone, &dir);
+            let n2 = bone.cross(&n1);
+            for a in 0..around {
+                let angle = (a as f64 + 0.5) * step;
+                let m = n1 * angle.cos() + n2 * angle.sin();
+                // Slab coordinate sign·s·cos_half + r·(m·dir) within ±half.
+                let lean = r * m.dot(&dir);
+                let (from, to) = (
+                    (-half - sign * lean) / cos_half,
+                    (half - sign * lean) / cos_half,
+                );
+                let (from, to) = (from.max(0.0), to.min(length));
+                if to <= from {
+                    continue;
+                }
+                let ds = (to - from) / along as f64;
+                for k in 0..along {
+                    let q = c + bone * (sign * (from + (k as f64 + 0.5) * ds)) + m * r;
+                    let buried = if sign < 0.0 {
+                        inside_after(&q)
+                    } else {
+                        inside_before(&q)
+                    };
+                    if !buried {
+                        add(q, m, r * step * ds, r);
+                    }
+                }
+            }
+        }
+        // The knuckle: the ball ending the bone before the joint, between the tubes.
+        let r = radii[0];
+        let z_max = (half / r).min(1.0);
+        let n1 = perpendicular(&dir, &-c);
+        let n2 = dir.cross(&n1);
+        let dz = 2.0 * z_max / along as f64;
+        for k in 0..along {
+            let z = -z_max + (k as f64 + 0.5) * dz;
+            let round = (1.0 - z * z).sqrt();
+            for a in 0..around {
+                let angle = (a as f64 + 0.5) * step;
+                let u = dir * z + (n1 * angle.cos() + n2 * angle.sin()) * round;
+                let q = c + u * r;
+                if u.dot(&before) >= 0.0 && !inside_after(&q) {
+                    add(q, u, r * r * step * dz, r);
+                }
+            }
+        }
+        (weight > 0.0).then(|| sum / weight - c)
+    }
+
     /// Point `j`'s ring or band as posed in `kin`; `None` for other markers.
     fn band(&self, j: usize, kin: &Kinematics) -> Option<Band> {
         let p = &kin.points;
         match self.offsets[j] {
-            Offset::Ring { radius } => {
+            Offset::Ring { radius, .. } => {
                 let out = (p[j + 1] - p[j]).try_normalize(1e-12);
                 let into = (p[j] - p[j - 1]).try_normalize(1e-12);
                 let axis = match (into, out) {
@@ -565,6 +720,14 @@ fn across(axis: &Vector3<f64>, to_camera: &Vector3<f64>) -> Vector3<f64> {
     Across::new(axis, to_camera).map_or_else(Vector3::zeros, |a| a.toward)
 }
 
+/// A unit vector perpendicular to `axis`: toward `hint` where it can be.
+fn perpendicular(axis: &Vector3<f64>, hint: &Vector3<f64>) -> Vector3<f64> {
+    Across::new(axis, &hint.normalize())
+        .map(|a| a.toward)
+        .or_else(|| Across::new(axis, &Vector3::x()).map(|a| a.toward))
+        .unwrap_or_else(Vector3::y)
+}
+
 /// Linear interpolation in a table over the cosine `c` in [−1, 1], and its
 /// slope there.
 fn lookup(table: &CapTable, c: f64) -> ([f64; 2], [f64; 2]) {
@@ -640,3 +803,33 @@ fn cap_table(radius: f64, length: f64) -> CapTable {
 
 #[cfg(test)]
 mod tests;
+
+/// Shortest distance between the segments `a0`–`a1` and `b0`–`b1`.
+fn segment_distance(
+    a0: &Vector3<f64>,
+    a1: &Vector3<f64>,
+    b0: &Vector3<f64>,
+    b1: &Vector3<f64>,
+) -> f64 {
+    let (da, db, w) = (a1 - a0, b1 - b0, a0 - b0);
+    let (aa, ab, bb) = (da.dot(&da), da.dot(&db), db.dot(&db));
+    let (aw, bw) = (da.dot(&w), db.dot(&w));
+    if aa < 1e-18 || bb < 1e-18 {
+        return w.norm();
+    }
+    let denominator = aa * bb - ab * ab;
+    let mut s = if denominator > 1e-18 {
+        ((ab * bw - aw * bb) / denominator).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let mut t = (ab * s + bw) / bb;
+    if t < 0.0 {
+        t = 0.0;
+        s = (-aw / aa).clamp(0.0, 1.0);
+    } else if t > 1.0 {
+        t = 1.0;
+        s = ((ab - aw) / aa).clamp(0.0, 1.0);
+    }
+    (a0 + da * s - (b0 + db * t)).norm()
+}

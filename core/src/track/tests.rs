@@ -548,7 +548,7 @@ fn a_wrist_band_pulled_by_the_light_moves_the_hand_less_than_its_rings_would() {
         error(1.0),
         error(TrackerConfig::default().correspondence.image_wrist_weight),
     );
-    // Measured: 1.16 mm weighed, 1.72 mm at full weight.
+    // Measured: 1.16 mm weighed, 1.91 mm at full weight.
     assert!(
         weighed < 0.8 * full,
         "{:.2} mm weighed, {:.2} mm at full weight",
@@ -624,7 +624,7 @@ fn assert_curling_finds_hidden_points(glove: &crate::detect::Glove, seeds: u64, 
 
 #[test]
 fn fingers_a_render_hides_are_found_curled_rather_than_as_last_seen() {
-    // Measured: 16.1 mm curled, 22.3 mm held as last seen.
+    // Measured: 13.7 mm curled, 21.2 mm held as last seen.
     assert_curling_finds_hidden_points(&crate::detect::Glove::unique(), 4, 150);
 }
 
@@ -632,7 +632,7 @@ fn fingers_a_render_hides_are_found_curled_rather_than_as_last_seen() {
 fn fingers_a_simple_glove_render_hides_are_found_curled_too() {
     // Its markers name only their finger, yet in an image a finger that
     // shows no ring beyond its MCP is as likely curled as on the unique
-    // glove. Measured: 14.4 mm curled, 26.7 mm held as last seen.
+    // glove. Measured: 12.7 mm curled, 21.7 mm held as last seen.
     assert_curling_finds_hidden_points(&crate::detect::Glove::simple(), 4, 60);
 }
 

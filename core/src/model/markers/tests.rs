@@ -136,6 +136,8 @@ struct SeenMarker<'a> {
     seen: &'a Kinematics,
     seeing: &'a MarkerModel,
     joint: usize,
+    /// How far its joint is bent, radians (0 for markers not on a ring).
+    bend: f64,
     /// The centroid of its paint in the render, pixels.
     centroid: nalgebra::Vector2<f64>,
 }
@@ -147,11 +149,10 @@ impl SeenMarker<'_> {
     }
 }
 
-/// Calls `visit` with each marker of the unique glove's test renders, and
-/// returns the seeing model as the last frame left it.
-fn visit_seen_markers(mut visit: impl FnMut(&SeenMarker)) -> MarkerModel {
-    let glove = Glove::unique();
-    let seq = render_sequence(&glove, 240, 4, 2);
+/// Calls `visit` with each marker of the glove's test renders, and returns
+/// the seeing model as the last frame left it.
+fn visit_seen_markers(glove: &Glove, mut visit: impl FnMut(&SeenMarker)) -> MarkerModel {
+    let seq = render_sequence(glove, 240, 4, 2);
     let hand = &seq.hand;
     let whole = glove.marker_model(hand, true);
     let mut seeing = whole.clone();
@@ -159,12 +160,21 @@ fn visit_seen_markers(mut visit: impl FnMut(&SeenMarker)) -> MarkerModel {
         seeing.see_occluders(hand, &posed(&whole, hand, pose));
         let (a, b) = (posed(&whole, hand, pose), posed(&seeing, hand, pose));
         for m in out.markers.iter().filter(|m| m.area >= 20) {
+            let j = m.joint.index();
+            let bend = match seeing.offsets[j] {
+                Offset::Ring { .. } => {
+                    let p = &a.points;
+                    (p[j] - p[j - 1]).angle(&(p[j + 1] - p[j]))
+                }
+                _ => 0.0,
+            };
             visit(&SeenMarker {
                 camera: &seq.camera,
                 whole: &a,
                 seen: &b,
                 seeing: &seeing,
-                joint: m.joint.index(),
+                joint: j,
+                bend,
                 centroid: nalgebra::Vector2::from(m.centroid.unwrap()),
             });
         }
@@ -175,11 +185,16 @@ fn visit_seen_markers(mut visit: impl FnMut(&SeenMarker)) -> MarkerModel {
 #[test]
 fn a_ring_cut_by_another_part_of_the_hand_is_placed_at_the_part_still_seen() {
     let (mut whole_px, mut seen_px, mut cut) = (0.0, 0.0, 0);
-    visit_seen_markers(|m| {
+    visit_seen_markers(&Glove::unique(), |m| {
         let j = m.joint;
-        if m.seeing.band_views[j] == WHOLE_BAND {
+        let shown = m.seeing.band_samples_seen[j] as usize;
+        let whole = shown == BAND_SAMPLES;
+        if (whole && m.bend < MIN_BENT_RING) || shown < MIN_BAND_SAMPLES_SEEN {
             assert_eq!(m.whole.markers[j], m.seen.markers[j]);
             return;
+        }
+        if whole {
+            return; // bent, not cut
         }
         cut += 1;
         whole_px += m.miss(m.whole);
@@ -195,9 +210,37 @@ fn a_ring_cut_by_another_part_of_the_hand_is_placed_at_the_part_still_seen() {
 }
 
 #[test]
+fn a_bent_ring_is_placed_where_the_paint_on_both_its_bones_shows() {
+    // Whole rings at joints bent past 1.2 rad: the straight band's point
+    // against the one sampled from the paint on the bent joint. Measured:
+    // unique 1.10 → 0.79 px, simple (three bands wide) 2.91 → 1.02 px.
+    for (glove, share) in [(Glove::unique(), 0.85), (Glove::simple(), 0.5)] {
+        let (mut straight_px, mut bent_px, mut n) = (0.0, 0.0, 0);
+        visit_seen_markers(&glove, |m| {
+            let j = m.joint;
+            if m.bend > 1.2 && m.seeing.band_samples_seen[j] as usize == BAND_SAMPLES {
+                straight_px += m.miss(m.whole);
+                bent_px += m.miss(m.seen);
+                n += 1;
+            }
+        });
+        let (straight_px, bent_px) = (straight_px / n as f64, bent_px / n as f64);
+        eprintln!(
+            "{}: {n} bent rings, {straight_px:.2} px straight, {bent_px:.2} px bent",
+            glove.name
+        );
+        assert!(n >= 40, "{n} bent rings");
+        assert!(
+            bent_px < share * straight_px,
+            "{bent_px:.2} px vs {straight_px:.2} px"
+        );
+    }
+}
+
+#[test]
 fn a_ring_found_mostly_hidden_is_flagged_for_its_centroid_lies_far_from_the_model() {
     let mut px = [(0.0, 0); 2];
-    let mut seeing = visit_seen_markers(|m| {
+    let mut seeing = visit_seen_markers(&Glove::unique(), |m| {
         let flagged = m.seeing.ring_mostly_hidden(m.joint);
         if flagged {
             assert!(matches!(m.seeing.offsets[m.joint], Offset::Ring { .. }));
