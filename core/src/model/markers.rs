@@ -571,9 +571,11 @@ impl MarkerModel {
             }
             // The sight line leaves the surface: the two tubes may still cross it.
             let lifted = q + normal * (0.05 * r);
-            let camera = Vector3::zeros();
-            if segment_distance(&lifted, &camera, &p[j - 1], &c) < radii[0]
-                || segment_distance(&lifted, &camera, &c, &p[j + 1]) < radii[1]
+            let sight = |a: Vector3<f64>, b: Vector3<f64>| {
+                occlusion::segment_distance_squared(lifted, Vector3::zeros(), a, b)
+            };
+            if sight(p[j - 1], c) < radii[0] * radii[0]
+                || sight(c, p[j + 1]) < radii[1] * radii[1]
                 || !occluders.sees_paint(j, &q)
             {
                 return;
@@ -803,33 +805,3 @@ fn cap_table(radius: f64, length: f64) -> CapTable {
 
 #[cfg(test)]
 mod tests;
-
-/// Shortest distance between the segments `a0`–`a1` and `b0`–`b1`.
-fn segment_distance(
-    a0: &Vector3<f64>,
-    a1: &Vector3<f64>,
-    b0: &Vector3<f64>,
-    b1: &Vector3<f64>,
-) -> f64 {
-    let (da, db, w) = (a1 - a0, b1 - b0, a0 - b0);
-    let (aa, ab, bb) = (da.dot(&da), da.dot(&db), db.dot(&db));
-    let (aw, bw) = (da.dot(&w), db.dot(&w));
-    if aa < 1e-18 || bb < 1e-18 {
-        return w.norm();
-    }
-    let denominator = aa * bb - ab * ab;
-    let mut s = if denominator > 1e-18 {
-        ((ab * bw - aw * bb) / denominator).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    let mut t = (ab * s + bw) / bb;
-    if t < 0.0 {
-        t = 0.0;
-        s = (-aw / aa).clamp(0.0, 1.0);
-    } else if t > 1.0 {
-        t = 1.0;
-        s = ((ab - aw) / aa).clamp(0.0, 1.0);
-    }
-    (a0 + da * s - (b0 + db * t)).norm()
-}

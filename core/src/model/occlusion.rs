@@ -380,7 +380,7 @@ fn convex_hull(points: &mut [[f64; 2]; 7]) -> ([[f64; 2]; 7], usize) {
 
 /// Squared distance between segments `[p1, q1]` and `[p2, q2]`
 /// (Ericson, Real-Time Collision Detection, §5.1.9).
-fn segment_distance_squared(
+pub(super) fn segment_distance_squared(
     p1: Vector3<f64>,
     q1: Vector3<f64>,
     p2: Vector3<f64>,
