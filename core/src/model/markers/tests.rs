@@ -19,7 +19,7 @@ fn posed(model: &MarkerModel, hand: &HandGeometry, pose: &Pose) -> Kinematics {
 fn marker_jacobian_matches_central_differences_with_the_offsets_toward_the_camera_turning() {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
     let camera = Camera::vga();
-    let (mut worst, mut partly_hidden) = (0.0f64, 0);
+    let (mut worst, mut partly_hidden, mut off_axis) = (0.0f64, 0, 0);
     for trial in 0..60 {
         let handedness = [Handedness::Right, Handedness::Left][trial % 2];
         let hand =
@@ -41,6 +41,8 @@ fn marker_jacobian_matches_central_differences_with_the_offsets_toward_the_camer
         // Which part of each ring shows is held while the pose moves.
         model.see_occluders(&hand, &posed(&model, &hand, &pose));
         partly_hidden += model.band_views.iter().filter(|v| (*v)[1] != 0.0).count();
+        // Bent rings' paint also lies along their axis.
+        off_axis += model.band_views.iter().filter(|v| (*v)[2] != 0.0).count();
         let kin = posed(&model, &hand, &pose);
         for j in 0..NUM_JOINTS {
             let at = |p: &Pose| posed(&model, &hand, p).markers[j];
@@ -62,6 +64,10 @@ fn marker_jacobian_matches_central_differences_with_the_offsets_toward_the_camer
     assert!(
         partly_hidden > 20,
         "only {partly_hidden} rings partly hidden"
+    );
+    assert!(
+        off_axis > 20,
+        "only {off_axis} rings off their joint along the axis"
     );
     assert!(worst < 1e-5, "worst relative error {worst}");
 }
