@@ -46,8 +46,10 @@ const BAND_SAMPLES: usize = 9;
 const MIN_BAND_SAMPLES_SEEN: usize = 7;
 
 /// Bend beyond which a ring's paint is found by sampling the surface where
-/// its bones meet (radians): below it the straight band's centroid is as
-/// close (0.2–0.5 px on 640×480 renders) and costs nothing.
+/// its bones meet (radians). Below it the straight band's centroid is the
+/// closer one and costs nothing: whole rings bent less on 640×480 renders
+/// lay 0.17 px from it against 0.24 px from the sampled one on the unique
+/// glove, 0.24 against 0.58 px on the simple glove.
 const MIN_BENT_RING: f64 = 0.4;
 
 /// Samples of a bent ring's paint per tube and on the knuckle between them:
