@@ -34,6 +34,18 @@ pub struct DepthSmoothingConfig {
     pub acceleration: f64,
     /// A frame moves at most this many of its own standard deviations.
     pub max_shift_sigmas: f64,
+    /// A depth farther from the filter's prediction than this many standard
+    /// deviations of the difference counts as if it were only that far (its
+    /// variance is widened to match), so one runaway fit that explains its
+    /// few markers closely cannot drag the frames before it after it. On a
+    /// 640×480 simple-glove render (seed 1106) a last frame 0.2 m too near,
+    /// at a σ of 1.2 cm, took the six before it from ≤ 1 cm to up to 0.19 m
+    /// off; at 2 MPJPE went 17.97 → 12.20 mm. On the tuning renders
+    /// (640×480: seeds 1101–1132 and 971–986, both gloves, 60 frames; seeds
+    /// 911–918 and 991–1002, 200 frames; 1280×720 simple, seeds 1101–1132)
+    /// no set got worse and 10.73 → 10.47, 8.52 → 8.45, 11.58 → 11.43 mm
+    /// improved (3: 10.49, 8.49, 11.43; 5: 10.61, 8.48, 11.44). 0 turns it off.
+    pub outlier_gate: f64,
 }
 
 impl Default for DepthSmoothingConfig {
@@ -42,6 +54,7 @@ impl Default for DepthSmoothingConfig {
             noise_scale: 10.0,
             acceleration: 0.5,
             max_shift_sigmas: 3.0,
+            outlier_gate: 2.0,
         }
     }
 }

@@ -284,7 +284,7 @@ pub fn smooth_depth(
         .map(|d| depth_measurement(d, config.noise_scale))
         .collect();
     let times: Vec<f64> = descriptors.iter().map(|d| d.t).collect();
-    let smoothed = rts_depth(&times, &measured, config.acceleration);
+    let smoothed = rts_depth(&times, &measured, config.acceleration, config.outlier_gate);
     for ((d, m), z) in descriptors.iter_mut().zip(&measured).zip(smoothed) {
         let (Some((depth, variance)), Some(z)) = (m, z) else {
             continue;
@@ -346,12 +346,15 @@ fn depth_measurement(d: &Descriptor, noise_scale: f64) -> Option<(f64, f64)> {
 
 /// Constant-velocity Kalman filter and Rauch–Tung–Striebel smoother over
 /// scalar measurements `(value, variance)` at `times`; `None` where there is
-/// none (those frames are predicted). Written out: a 2-state filter is a
-/// few lines, and the crates for it are general matrix filters.
+/// none (those frames are predicted). A measurement whose innovation exceeds
+/// `gate` of its standard deviations has its variance widened until it does
+/// not (0: never). Written out: a 2-state filter is a few lines, and the
+/// crates for it are general matrix filters.
 fn rts_depth(
     times: &[f64],
     measured: &[Option<(f64, f64)>],
     acceleration: f64,
+    gate: f64,
 ) -> Vec<Option<f64>> {
     use nalgebra::{Matrix2, Vector2};
     /// Prior velocity spread at the first measurement, m/s.
@@ -375,6 +378,12 @@ fn rts_depth(
                     Matrix2::new(r, 0.0, 0.0, INITIAL_SPEED.powi(2)),
                 ),
                 Some((x, p)) => {
+                    let innovation = (z - x[0]).powi(2);
+                    let r = if gate > 0.0 && innovation > gate * gate * (p[(0, 0)] + r) {
+                        innovation / (gate * gate) - p[(0, 0)]
+                    } else {
+                        r
+                    };
                     let s = p[(0, 0)] + r;
                     let k = p.column(0) / s;
                     let x = x + k * (z - x[0]);
@@ -410,4 +419,40 @@ fn rts_depth(
         next = Some((x, p));
     }
     smoothed
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn one_runaway_depth_does_not_drag_the_frames_before_it() {
+        // A hand receding steadily, measured to 4 cm, whose last fit ran
+        // 0.2 m too near and claims 1 cm.
+        let times: Vec<f64> = (0..60).map(|i| i as f64 / 30.0).collect();
+        let truth = |t: f64| 0.65 + 0.1 * t;
+        let mut measured: Vec<Option<(f64, f64)>> = times
+            .iter()
+            .enumerate()
+            .map(|(i, &t)| {
+                Some((
+                    truth(t) + 0.01 * ((i * 7 % 5) as f64 - 2.0),
+                    0.04f64.powi(2),
+                ))
+            })
+            .collect();
+        measured[59] = Some((truth(times[59]) - 0.2, 0.01f64.powi(2)));
+        let worst = |gate: f64| {
+            let smoothed = rts_depth(&times, &measured, 0.5, gate);
+            (50..59)
+                .map(|i| (smoothed[i].unwrap() - truth(times[i])).abs())
+                .fold(0.0, f64::max)
+        };
+        let (gated, open) = (worst(2.0), worst(0.0));
+        assert!(gated < 0.02, "gated: {gated} m off");
+        assert!(
+            open > 2.0 * gated,
+            "ungated {open} m against gated {gated} m"
+        );
+    }
 }
