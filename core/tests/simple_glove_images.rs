@@ -107,6 +107,38 @@ fn a_finger_reappearing_far_from_its_curl_does_not_throw_the_hand_along_the_view
 }
 
 #[test]
+fn a_search_does_not_move_a_hand_seen_without_its_palm_far_along_the_view_ray() {
+    // Seed 1106 as `synth --images` renders it: in its last frame a small
+    // fist shows only PIPs and tips, the fit from the prediction misses
+    // them by 10 px, and the search found an exact fit 0.22 m nearer the
+    // camera. Live: 10.57 mm over the 60 frames against 14.09 mm with the
+    // depth left free.
+    let config = SynthConfig {
+        glove: GloveName::Simple,
+        frames: 60,
+        seed: 1106,
+        proportion_jitter: 0.05,
+        ..SynthConfig::default()
+    };
+    let track = |unanchored_depth_jump| {
+        let mut tracker = TrackerConfig::default();
+        tracker.status.unanchored_depth_jump = unanchored_depth_jump;
+        track_rendered(
+            &config,
+            |i| 1106 ^ ((i as u64) << 20),
+            Smoothing::Causal,
+            tracker,
+        )
+    };
+    let (held, free) = (
+        track(TrackerConfig::default().status.unanchored_depth_jump),
+        track(0.0),
+    );
+    assert!(held.mpjpe_mm < 12.0, "{held:?}");
+    assert!(held.mpjpe_mm < 0.85 * free.mpjpe_mm, "{held:?} vs {free:?}");
+}
+
+#[test]
 fn the_cap_of_a_straight_finger_is_found_though_only_its_pip_ring_is_near() {
     // Seed 955, frame 3, as `synth --images` renders it: the index finger
     // points away from the others, and its cap's only neighbour within

@@ -276,6 +276,19 @@ pub struct StatusConfig {
     /// the iterations of rendered frames by a quarter and of the simple
     /// glove's marker lists by a third, at the same error.
     pub max_search_wait: u32,
+    /// With markers that name only their finger and fewer than three palm
+    /// points among them, the search from other shapes or from scratch may
+    /// not move the hand's depth by more than this share (as a log ratio)
+    /// of the predicted depth: a hand seen by a few PIPs and tips fits
+    /// them exactly at many depths, and one such search ran a simple-glove
+    /// render (640×480, seed 1106) from 0.62 m to 0.39 m in one frame. On
+    /// the simple-glove tuning renders (60 frames): 640×480 seeds 1101–1132
+    /// 10.47 → 10.28 mm and 1201–1264 10.31 → 10.12 mm (one render 0.13 mm
+    /// worse), 1280×720 seeds 1101–1132 11.43 → 11.32 mm, 1280×720 seeds
+    /// 1201–1264 and 640×480 seeds 971–986 unchanged. Skipping such searches
+    /// altogether did 10.28, 10.14 and 11.37 mm, but 4 of the 64 renders of
+    /// seeds 1201–1264 got worse, by up to 6.8 mm. 0 turns it off.
+    pub unanchored_depth_jump: f64,
     /// A frame that set aside more than this share of its markers as
     /// outliers is `uncertain` (as many as it kept: `lost`).
     pub rejected_share: f64,
@@ -326,6 +339,7 @@ impl Default for StatusConfig {
             adaptive_sigma: Some(AdaptiveSigma::default()),
             recovery_margin: 0.2,
             max_search_wait: 4,
+            unanchored_depth_jump: 0.1,
             rejected_share: 0.25,
             uncertain_rms_mm: 7.0,
             uncertain_noise_ratio: 4.0,

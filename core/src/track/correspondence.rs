@@ -352,6 +352,16 @@ pub(super) fn palm_choice(
 
 /// The parameters a tentative fit of one finger may change: the six global
 /// ones and the finger's four angles.
+/// Whether `targets` hold enough palm points (wrist, thumb CMC, MCPs) to
+/// place the hand without the prediction.
+pub(super) fn palm_anchored(targets: &Targets) -> bool {
+    Joint::ALL
+        .into_iter()
+        .filter(|j| j.is_palm() && targets.has(j.index()))
+        .count()
+        >= MIN_PALM_ANCHORS
+}
+
 fn finger_active(finger: Finger) -> ActiveSet {
     let mut active = RIGID;
     let first = ANGLES + 4 * finger.index();
@@ -566,11 +576,7 @@ impl Tracker {
     /// CMC, MCPs): with fewer than three palm points many hands explain the
     /// few finger markers, and the prediction is the better guide.
     pub(super) fn may_reconsider_fingers(&self, targets: &Targets) -> bool {
-        let palm = Joint::ALL
-            .into_iter()
-            .filter(|j| j.is_palm() && targets.has(j.index()))
-            .count();
-        self.has_finger_candidates() && palm >= MIN_PALM_ANCHORS
+        self.has_finger_candidates() && palm_anchored(targets)
     }
 
     /// On trouble the correspondence may be what is wrong (after a wrong

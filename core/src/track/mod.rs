@@ -843,8 +843,25 @@ impl Tracker {
     /// keep the one that explains the markers best; `from_scratch`, also
     /// search from scratch when none of them explains the markers.
     fn refit_from_many(&mut self, outcome: &mut Outcome, from_scratch: bool) {
+        // Finger-labelled markers without the palm's place the hand loosely
+        // enough that a basin far along the view ray can explain them as
+        // well as the right one: such a basin is not one to go to.
+        let jump = self.config.status.unanchored_depth_jump;
+        let loose = jump > 0.0
+            && self.has_finger_candidates()
+            && !correspondence::palm_anchored(&outcome.targets);
+        let predicted_z = outcome.predicted.map(|p| p.position.z);
+        let eligible = |f: &FitResult| {
+            !loose || predicted_z.is_none_or(|z| (f.pose.position.z / z).ln().abs() <= jump)
+        };
         // Compare basins without the motion term: the prediction is what may be wrong.
-        let score = |f: &FitResult| f.cost.markers + f.cost.strain;
+        let score = |f: &FitResult| {
+            if eligible(f) {
+                f.cost.markers + f.cost.strain
+            } else {
+                f64::INFINITY
+            }
+        };
         let here = self.fit(&outcome.targets, None, &outcome.fit.pose);
         outcome.iterations += here.iterations;
         let mut starts: Vec<Pose> = START_SHAPES
