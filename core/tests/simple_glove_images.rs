@@ -82,6 +82,23 @@ fn a_short_rendered_simple_glove_sequence_is_tracked_from_its_detections_within_
     }
 }
 
+/// The simple-glove sequence of `seed` as `synth --frames 60
+/// --proportion-jitter 0.05 --glove simple --images` renders it, tracked.
+fn track_as_synth_renders(
+    seed: u64,
+    smoothing: Smoothing,
+    tracker: TrackerConfig,
+) -> glovetrack_core::eval::EvalReport {
+    let config = SynthConfig {
+        glove: GloveName::Simple,
+        frames: 60,
+        seed,
+        proportion_jitter: 0.05,
+        ..SynthConfig::default()
+    };
+    track_rendered(&config, |i| seed ^ ((i as u64) << 20), smoothing, tracker)
+}
+
 #[test]
 fn a_finger_reappearing_far_from_its_curl_does_not_throw_the_hand_along_the_view_ray() {
     // Seed 944 as `synth --images` renders it: at frame 39 the little
@@ -90,19 +107,7 @@ fn a_finger_reappearing_far_from_its_curl_does_not_throw_the_hand_along_the_view
     // cheaper but still wrong pose 23 cm nearer the camera: 122.6 mm over
     // the 60 frames. With the searches also starting at the predicted
     // placement, and none taken that leaves the markers unexplained: 24.4 mm.
-    let config = SynthConfig {
-        glove: GloveName::Simple,
-        frames: 60,
-        seed: 944,
-        proportion_jitter: 0.05,
-        ..SynthConfig::default()
-    };
-    let r = track_rendered(
-        &config,
-        |i| 944 ^ ((i as u64) << 20),
-        Smoothing::Depth,
-        TrackerConfig::default(),
-    );
+    let r = track_as_synth_renders(944, Smoothing::Depth, TrackerConfig::default());
     assert!(r.mpjpe_mm < 40.0, "{r:?}");
 }
 
@@ -113,22 +118,10 @@ fn a_search_does_not_move_a_hand_seen_without_its_palm_far_along_the_view_ray() 
     // them by 10 px, and the search found an exact fit 0.22 m nearer the
     // camera. Live: 10.57 mm over the 60 frames against 14.09 mm with the
     // depth left free.
-    let config = SynthConfig {
-        glove: GloveName::Simple,
-        frames: 60,
-        seed: 1106,
-        proportion_jitter: 0.05,
-        ..SynthConfig::default()
-    };
     let track = |unanchored_depth_jump| {
         let mut tracker = TrackerConfig::default();
         tracker.status.unanchored_depth_jump = unanchored_depth_jump;
-        track_rendered(
-            &config,
-            |i| 1106 ^ ((i as u64) << 20),
-            Smoothing::Causal,
-            tracker,
-        )
+        track_as_synth_renders(1106, Smoothing::Causal, tracker)
     };
     let (held, free) = (
         track(TrackerConfig::default().status.unanchored_depth_jump),
