@@ -43,8 +43,9 @@ pub struct DepthSmoothingConfig {
     /// off; at 2 MPJPE went 17.97 → 12.20 mm. On the tuning renders
     /// (640×480: seeds 1101–1132 and 971–986, both gloves, 60 frames; seeds
     /// 911–918 and 991–1002, 200 frames; 1280×720 simple, seeds 1101–1132)
-    /// no set got worse and 10.73 → 10.47, 8.52 → 8.45, 11.58 → 11.43 mm
-    /// improved (3: 10.49, 8.49, 11.43; 5: 10.61, 8.48, 11.44). 0 turns it off.
+    /// no set's mean got worse and 10.73 → 10.47, 8.52 → 8.45, 11.58 → 11.43
+    /// mm improved (3 of the 200-frame renders worse, by up to 0.56 mm; a
+    /// gate of 3: 10.49, 8.49, 11.43; 5: 10.61, 8.48, 11.44). 0 turns it off.
     pub outlier_gate: f64,
 }
 

@@ -350,8 +350,6 @@ pub(super) fn palm_choice(
     best.1
 }
 
-/// The parameters a tentative fit of one finger may change: the six global
-/// ones and the finger's four angles.
 /// Whether `targets` hold enough palm points (wrist, thumb CMC, MCPs) to
 /// place the hand without the prediction.
 pub(super) fn palm_anchored(targets: &Targets) -> bool {
@@ -362,6 +360,8 @@ pub(super) fn palm_anchored(targets: &Targets) -> bool {
         >= MIN_PALM_ANCHORS
 }
 
+/// The parameters a tentative fit of one finger may change: the six global
+/// ones and the finger's four angles.
 fn finger_active(finger: Finger) -> ActiveSet {
     let mut active = RIGID;
     let first = ANGLES + 4 * finger.index();

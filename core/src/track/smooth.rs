@@ -378,9 +378,9 @@ fn rts_depth(
                     Matrix2::new(r, 0.0, 0.0, INITIAL_SPEED.powi(2)),
                 ),
                 Some((x, p)) => {
-                    let innovation = (z - x[0]).powi(2);
-                    let r = if gate > 0.0 && innovation > gate * gate * (p[(0, 0)] + r) {
-                        innovation / (gate * gate) - p[(0, 0)]
+                    let squared_innovation = (z - x[0]).powi(2);
+                    let r = if gate > 0.0 && squared_innovation > gate * gate * (p[(0, 0)] + r) {
+                        squared_innovation / (gate * gate) - p[(0, 0)]
                     } else {
                         r
                     };
