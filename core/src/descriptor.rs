@@ -129,6 +129,11 @@ pub struct Quality {
     pub confidence: [f64; NUM_JOINTS],
     /// Extra fits run on this frame (multi-start refits and tentative fits).
     pub refits: u32,
+    /// Each joint angle's variance (rad²) as this frame's markers and
+    /// constraints alone determine it; `None` for a lost frame. What
+    /// [`crate::track::smooth_angles`] weighs the frame by; not serialised.
+    #[serde(skip)]
+    pub angle_variance: Option<[f64; NUM_ANGLES]>,
 }
 
 /// One frame's result.

@@ -7,7 +7,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
-use glovetrack_core::track::{PassFrame, Smoothing, combine_passes, reversed_time, smooth_depth};
+use glovetrack_core::track::{
+    PassFrame, Smoothing, combine_passes, reversed_time, steady_recording,
+};
 use glovetrack_core::{Descriptor, Observation, Tracker};
 use serde::Serialize;
 use utoipa::ToSchema;
@@ -210,7 +212,7 @@ impl Run {
             (None, Some(held)) => held,
             (None, None) => return Vec::new(),
         };
-        smooth_depth(&self.tracker, &mut descriptors, &self.frames);
+        steady_recording(&self.tracker, &mut descriptors, &self.frames);
         descriptors
     }
 }

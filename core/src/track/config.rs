@@ -14,6 +14,7 @@ pub struct TrackerConfig {
     pub status: StatusConfig,
     pub proportions: ProportionsConfig,
     pub depth: DepthSmoothingConfig,
+    pub angles: AngleSmoothingConfig,
 }
 
 /// Zero-lag smoothing of the hand's depth over a recording
@@ -56,6 +57,56 @@ impl Default for DepthSmoothingConfig {
             acceleration: 0.5,
             max_shift_sigmas: 3.0,
             outlier_gate: 2.0,
+        }
+    }
+}
+
+/// Zero-lag smoothing of the joint angles over a recording
+/// ([`crate::track::smooth_angles`]). A fit from one image is least sure of
+/// the angles its markers barely constrain (a phalanx turning toward or away
+/// from the camera moves its marker by little), and those are the ones
+/// that wander from frame to frame. Each angle runs through its own
+/// constant-velocity Kalman filter and Rauch–Tung–Striebel pass, each
+/// frame measured as well as that frame's markers and constraints alone
+/// determine the angle (the fit's curvature, without the motion term).
+/// Tuning renders (60 frames, seeds 1101–1132): 640×480 simple glove 10.28
+/// → 9.39 mm, unique glove 8.20 → 7.50, 1280×720 simple 11.32 → 10.20;
+/// seeds 1201–1264 10.12 → 9.15; their exact marker lists 6.30 → 5.57
+/// (simple) and 3.65 → 3.21 mm (unique). Marker lists of seeds 911–914 (300
+/// frames): exact with occlusion 3.22 → 2.65 mm (1280×720: 3.05 → 2.36),
+/// 2 px noise with fast motion 10.53 → 10.58, the same with occlusion
+/// 12.80 → 12.45. Where every marker is seen and noisy it can lose: each
+/// angle is steadied alone while the frame's fit had traded angle against
+/// orientation error (a slow tour with 2 px noise: 4.83 → 5.15 mm).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct AngleSmoothingConfig {
+    /// Whether `track` and recorded jobs steady the angles at all.
+    pub enabled: bool,
+    /// Spectral density of each angle's acceleration, rad²/s³. On the
+    /// tuning renders 3 to 30 did within 0.05 mm of 10; 100 lost 0.1 mm.
+    pub acceleration: f64,
+    /// An angle farther from the filter's prediction than this many
+    /// standard deviations of the difference counts as only that far, as
+    /// [`DepthSmoothingConfig::outlier_gate`]: a frame whose correspondence
+    /// went wrong then does not bend its neighbours. 3 against off (0): 9.39
+    /// against 9.76 mm (640×480 simple), 10.20 against 10.41 (1280×720),
+    /// 5.57 against 5.76 (simple lists); 7.50 against 7.48 (unique). 0 turns
+    /// it off.
+    pub outlier_gate: f64,
+    /// Standard deviation (radians) given to an angle that a frame's markers
+    /// and constraints leave undetermined: such a frame says next to nothing
+    /// about it, and the smoother carries it across from the frames around.
+    pub unmeasured_sigma: f64,
+}
+
+impl Default for AngleSmoothingConfig {
+    fn default() -> Self {
+        AngleSmoothingConfig {
+            enabled: true,
+            acceleration: 10.0,
+            outlier_gate: 3.0,
+            unmeasured_sigma: 1.0,
         }
     }
 }

@@ -9,13 +9,13 @@ mod smooth;
 mod start;
 
 pub use config::{
-    CorrespondenceConfig, DepthSmoothingConfig, PredictionConfig, PredictionModel,
-    ProportionsConfig, StatusConfig, TrackerConfig,
+    AngleSmoothingConfig, CorrespondenceConfig, DepthSmoothingConfig, PredictionConfig,
+    PredictionModel, ProportionsConfig, StatusConfig, TrackerConfig,
 };
 pub use predict::Motion;
 pub use smooth::{
-    PassFrame, Smoothing, combine_passes, reversed_time, smooth_depth, track_recording,
-    track_smoothed,
+    PassFrame, Smoothing, combine_passes, reversed_time, smooth_angles, smooth_depth,
+    steady_recording, track_recording, track_smoothed,
 };
 pub use start::START_SHAPES;
 
@@ -26,8 +26,8 @@ use crate::camera::Camera;
 use crate::descriptor::{Descriptor, Params, Quality, Status};
 use crate::fit::{ALL_ACTIVE, FitConfig, FitResult, Fitter, Prior, Problem, Targets};
 use crate::model::{
-    ANGLES, Finger, HandGeometry, Joint, Kinematics, MarkerModel, NUM_JOINTS, NUM_PARAMS, Pose,
-    forward_kinematics, visible_among, visible_markers_among,
+    ANGLES, Finger, HandGeometry, Joint, Kinematics, MarkerModel, NUM_ANGLES, NUM_JOINTS,
+    NUM_PARAMS, Pose, forward_kinematics, visible_among, visible_markers_among,
 };
 use crate::sequence::{Label, Observation};
 use correspondence::{FingerCandidates, FingerChoice, FingerPoints};
@@ -268,7 +268,40 @@ impl Tracker {
         };
         let status = self.status_of(&outcome, t);
         self.remember(&outcome, status, t);
-        self.describe(frame, t, status, &outcome)
+        let mut descriptor = self.describe(frame, t, status, &outcome);
+        if status != Status::Lost {
+            descriptor.quality.angle_variance = self.angle_variance(&outcome);
+        }
+        descriptor
+    }
+
+    /// Each angle's variance from the frame's markers and constraints
+    /// alone, without the motion term: what the frame itself measured. A
+    /// weak prior ([`AngleSmoothingConfig::unmeasured_sigma`]) stands for
+    /// the angles they leave free, which would leave the system singular.
+    fn angle_variance(&mut self, outcome: &Outcome) -> Option<[f64; NUM_ANGLES]> {
+        let c = &self.config.angles;
+        if !c.enabled {
+            return None;
+        }
+        let weak = Prior {
+            pose: outcome.fit.pose,
+            sigma: [c.unmeasured_sigma; NUM_PARAMS],
+        };
+        let problem = Problem {
+            hand: &self.hand,
+            markers: &self.marker_model,
+            camera: &self.camera,
+            targets: &outcome.targets,
+            prior: Some(&weak),
+            active: &ALL_ACTIVE,
+        };
+        let variance = self.scratch.fitter.posterior_variance(
+            &self.scratch.fit_config,
+            &problem,
+            &outcome.fit.pose,
+        )?;
+        Some(std::array::from_fn(|a| variance[ANGLES + a]))
     }
 
     /// Tracks a marker frame of a sequence (image frames carry no observations
@@ -1120,6 +1153,7 @@ impl Tracker {
                 deviation: deviation(&self.hand, &outcome.fit.pose, outcome.predicted.as_ref()),
                 confidence,
                 refits: outcome.refits,
+                angle_variance: None,
             },
             correspondence: self.describe_fingers(),
         }

@@ -1,6 +1,9 @@
 //! Offline tracking of a recorded sequence: every frame is known in advance,
-//! so the hand is tracked forward and backward in time and the two passes
-//! are combined per frame (a two-filter smoother).
+//! so each frame's pose can draw on the frames after it. By default the
+//! joint angles and the depth are steadied over the recording
+//! ([`steady_recording`]); `Passes` also tracks the hand forward and
+//! backward in time and combines the two passes per frame (a two-filter
+//! smoother).
 //!
 //! A causal pass's error is mostly its motion term's lag and the noise of
 //! its velocity estimate; the backward pass's comes from the frames after,
@@ -11,7 +14,7 @@ use nalgebra::Vector3;
 
 use super::Tracker;
 use crate::descriptor::{Descriptor, Params, Status};
-use crate::model::{Joint, NUM_JOINTS, forward_kinematics};
+use crate::model::{Joint, NUM_ANGLES, NUM_JOINTS, Pose, forward_kinematics};
 use crate::sequence::{Label, Observation};
 
 /// Passes whose points differ by more than this (mean, metres) are in
@@ -26,12 +29,12 @@ const SETTLING_FRAMES: f64 = 10.0;
 pub enum Smoothing {
     /// Only the frames up to it, as a live session sees them.
     Causal,
-    /// Tracked causally, then the depth steadied over the whole recording
-    /// ([`smooth_depth`]): next to no extra cost.
+    /// Tracked causally, then the joint angles and the depth steadied over
+    /// the whole recording ([`steady_recording`]): next to no extra cost.
     #[default]
     Depth,
-    /// Tracked forward and backward, the passes combined, then the depth
-    /// steadied: twice the cost.
+    /// Tracked forward and backward, the passes combined, then steadied
+    /// as `Depth`: twice the cost.
     Passes,
 }
 
@@ -64,9 +67,29 @@ pub fn track_recording(
         }
     };
     if smoothing != Smoothing::Causal {
-        smooth_depth(&tracker, &mut descriptors, frames);
+        steady_recording(&tracker, &mut descriptors, frames);
     }
     descriptors
+}
+
+/// Steadies a recording's descriptors in place: the joint angles
+/// ([`smooth_angles`]), then the depth ([`smooth_depth`]), then each
+/// frame's RMS measured again. `tracker` is the one that tracked the frames
+/// (for the marker model the RMS is measured against); `frames` are their
+/// timestamps and candidates.
+pub fn steady_recording(
+    tracker: &Tracker,
+    descriptors: &mut [Descriptor],
+    frames: &[(f64, Vec<Observation>)],
+) {
+    smooth_angles(tracker, descriptors);
+    smooth_depth(tracker, descriptors);
+    for d in descriptors.iter_mut().filter(|d| d.status != Status::Lost) {
+        if let Some((_, observations)) = frames.get(d.frame as usize) {
+            let markers = tracker.project_all(&d.params.to_pose());
+            d.quality.rms_px = rms_to_nearest(&d.used, &markers, observations);
+        }
+    }
 }
 
 /// Tracks a whole sequence forward and backward and combines the passes.
@@ -270,21 +293,16 @@ fn rms_to_nearest(
 /// Steadies the hand's depth over a recording's descriptors, in place
 /// (see [`crate::track::DepthSmoothingConfig`]): each hand moves along its
 /// centroid's view ray to the smoothed depth, as a whole, so its shape and
-/// its image position stay. `tracker` is the one that tracked the frames
-/// (for the marker model the RMS is measured against); `frames` are the
-/// frames' timestamps and candidates.
-pub fn smooth_depth(
-    tracker: &Tracker,
-    descriptors: &mut [Descriptor],
-    frames: &[(f64, Vec<Observation>)],
-) {
+/// its image position stay. Each frame counts by its fit's RMS, so the
+/// RMS is left as the fit had it ([`steady_recording`] measures it again).
+pub fn smooth_depth(tracker: &Tracker, descriptors: &mut [Descriptor]) {
     let config = &tracker.config().depth;
     let measured: Vec<Option<(f64, f64)>> = descriptors
         .iter()
         .map(|d| depth_measurement(d, config.noise_scale))
         .collect();
     let times: Vec<f64> = descriptors.iter().map(|d| d.t).collect();
-    let smoothed = rts_depth(&times, &measured, config.acceleration, config.outlier_gate);
+    let smoothed = rts_scalar(&times, &measured, config.acceleration, config.outlier_gate);
     for ((d, m), z) in descriptors.iter_mut().zip(&measured).zip(smoothed) {
         let (Some((depth, variance)), Some(z)) = (m, z) else {
             continue;
@@ -293,18 +311,53 @@ pub fn smooth_depth(
         let shift = centroid(d) * ((z - depth).clamp(-limit, limit) / depth);
         let mut pose = d.params.to_pose();
         pose.position += shift;
-        d.params = Params::from_pose(&pose);
-        for p in d.joints.iter_mut() {
-            *p = (Vector3::from(*p) + shift).into();
+        set_pose(tracker, d, &pose);
+    }
+}
+
+/// Steadies each joint angle over a recording's descriptors, in place (see
+/// [`crate::track::AngleSmoothingConfig`]): each frame counts by the
+/// variance its own markers and constraints gave the angle
+/// (`quality.angle_variance`); frames without one (lost) are carried across.
+pub fn smooth_angles(tracker: &Tracker, descriptors: &mut [Descriptor]) {
+    let config = &tracker.config().angles;
+    if !config.enabled
+        || descriptors
+            .iter()
+            .all(|d| d.quality.angle_variance.is_none())
+    {
+        return;
+    }
+    let times: Vec<f64> = descriptors.iter().map(|d| d.t).collect();
+    let mut poses: Vec<Pose> = descriptors.iter().map(|d| d.params.to_pose()).collect();
+    let mut measured = vec![None; descriptors.len()];
+    for a in 0..NUM_ANGLES {
+        for (m, (d, pose)) in measured.iter_mut().zip(descriptors.iter().zip(&poses)) {
+            *m = d.quality.angle_variance.map(|v| (pose.angles[a], v[a]));
         }
-        d.projected = d.joints.map(|p| {
-            let uv = tracker.camera().project(&Vector3::from(p));
-            [uv.x, uv.y]
-        });
-        if let Some((_, observations)) = frames.get(d.frame as usize) {
-            d.quality.rms_px = rms_to_nearest(&d.used, &tracker.project_all(&pose), observations);
+        let smoothed = rts_scalar(&times, &measured, config.acceleration, config.outlier_gate);
+        for ((pose, m), value) in poses.iter_mut().zip(&measured).zip(smoothed) {
+            if let (Some(_), Some(value)) = (m, value) {
+                pose.angles[a] = value;
+            }
         }
     }
+    for (d, pose) in descriptors.iter_mut().zip(&poses) {
+        if d.quality.angle_variance.is_some() {
+            set_pose(tracker, d, pose);
+        }
+    }
+}
+
+/// Gives a descriptor a new pose: its parameters, points and projections.
+fn set_pose(tracker: &Tracker, d: &mut Descriptor, pose: &Pose) {
+    let points = forward_kinematics(tracker.hand(), pose);
+    d.params = Params::from_pose(pose);
+    d.joints = points.map(|p| [p.x, p.y, p.z]);
+    d.projected = points.map(|p| {
+        let uv = tracker.camera().project(&p);
+        [uv.x, uv.y]
+    });
 }
 
 /// Mean of the 21 joints, camera frame.
@@ -350,14 +403,15 @@ fn depth_measurement(d: &Descriptor, noise_scale: f64) -> Option<(f64, f64)> {
 /// `gate` of its standard deviations has its variance widened until it does
 /// not (0: never). Written out: a 2-state filter is a few lines, and the
 /// crates for it are general matrix filters.
-fn rts_depth(
+fn rts_scalar(
     times: &[f64],
     measured: &[Option<(f64, f64)>],
     acceleration: f64,
     gate: f64,
 ) -> Vec<Option<f64>> {
     use nalgebra::{Matrix2, Vector2};
-    /// Prior velocity spread at the first measurement, m/s.
+    /// Prior velocity spread at the first measurement, per second (m/s for
+    /// the depth, rad/s for an angle).
     const INITIAL_SPEED: f64 = 1.0;
     let n = times.len();
     let mut filtered: Vec<Option<(Vector2<f64>, Matrix2<f64>)>> = vec![None; n];
@@ -443,7 +497,7 @@ mod tests {
             .collect();
         measured[59] = Some((truth(times[59]) - 0.2, 0.01f64.powi(2)));
         let worst = |gate: f64| {
-            let smoothed = rts_depth(&times, &measured, 0.5, gate);
+            let smoothed = rts_scalar(&times, &measured, 0.5, gate);
             (50..59)
                 .map(|i| (smoothed[i].unwrap() - truth(times[i])).abs())
                 .fold(0.0, f64::max)

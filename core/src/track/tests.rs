@@ -374,19 +374,39 @@ fn measured_hands_and_noisy_markers_leave_the_proportions_as_they_are() {
     assert_eq!(tracker.hand(), &assumed);
 }
 
+/// The recording of `truth` at 30 frames per second, its markers with
+/// `noise` pixels of Gaussian noise.
+fn recorded(
+    hand: &HandGeometry,
+    camera: &Camera,
+    truth: &[Pose],
+    noise: f64,
+    seed: u64,
+) -> Vec<(f64, Vec<Observation>)> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    truth
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (i as f64 / 30.0, markers(hand, camera, p, noise, &mut rng)))
+        .collect()
+}
+
+/// The default tuning with the angles left as tracked.
+fn without_angle_smoothing() -> TrackerConfig {
+    let mut config = TrackerConfig::default();
+    config.angles.enabled = false;
+    config
+}
+
 #[test]
 fn steadying_the_depth_helps_a_noisy_recording_and_leaves_an_exact_one_be() {
     let hand = HandGeometry::from_hand_length(0.18, Handedness::Right).unwrap();
     let camera = Camera::vga();
     let truth: Vec<Pose> = (0..150).map(|i| path(i, 30.0)).collect();
-    let setup = Tracker::new(camera.clone(), hand.clone(), TrackerConfig::default());
+    // Only the depth moves, so the image must stay.
+    let setup = Tracker::new(camera.clone(), hand.clone(), without_angle_smoothing());
     for (noise, seed) in [(2.0, 41), (0.0, 42)] {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let frames: Vec<(f64, Vec<Observation>)> = truth
-            .iter()
-            .enumerate()
-            .map(|(i, p)| (i as f64 / 30.0, markers(&hand, &camera, p, noise, &mut rng)))
-            .collect();
+        let frames = recorded(&hand, &camera, &truth, noise, seed);
         let causal = track_recording(&setup, &frames, Smoothing::Causal);
         let steadied = track_recording(&setup, &frames, Smoothing::Depth);
         let (c, s) = (
@@ -413,6 +433,53 @@ fn steadying_the_depth_helps_a_noisy_recording_and_leaves_an_exact_one_be() {
             assert!(
                 (s - c).abs() < 2e-4,
                 "steadied {s} m vs causal {c} m on exact markers"
+            );
+        }
+    }
+}
+
+#[test]
+fn steadying_the_angles_helps_a_recording_with_hidden_markers_and_leaves_an_exact_one_be() {
+    // A synthetic tour of shapes, 90 frames (seed 1301: not a measured set).
+    let recording = |occlusion: bool| {
+        let seq = crate::synth::generate(&crate::synth::SynthConfig {
+            frames: 90,
+            seed: 1301,
+            occlusion,
+            ..Default::default()
+        })
+        .unwrap();
+        let hand = seq.hand.geometry().unwrap();
+        let frames: Vec<(f64, Vec<Observation>)> =
+            seq.frames.iter().map(|f| (f.t, f.observations())).collect();
+        let truth: Vec<Pose> = seq
+            .frames
+            .iter()
+            .map(|f| f.truth.as_ref().unwrap().params.to_pose())
+            .collect();
+        (seq.camera, hand, frames, truth)
+    };
+    for occlusion in [true, false] {
+        let (camera, hand, frames, truth) = recording(occlusion);
+        let setup = Tracker::new(camera.clone(), hand.clone(), TrackerConfig::default());
+        let held = Tracker::new(camera, hand.clone(), without_angle_smoothing());
+        let steadied = track_recording(&setup, &frames, Smoothing::Depth);
+        assert!(steadied.iter().all(|d| d.quality.angle_variance.is_some()));
+        let (s, h) = (
+            mean_mpjpe(&steadied, &hand, &truth),
+            mean_mpjpe(
+                &track_recording(&held, &frames, Smoothing::Depth),
+                &hand,
+                &truth,
+            ),
+        );
+        if occlusion {
+            // Hidden points are carried across from the frames that saw them.
+            assert!(s < 0.9 * h, "angles steadied {s} m vs held {h} m");
+        } else {
+            assert!(
+                (s - h).abs() < 2e-4,
+                "angles steadied {s} m vs held {h} m on exact markers"
             );
         }
     }
