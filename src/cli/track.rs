@@ -23,8 +23,8 @@ pub struct TrackArgs {
     pub smooth: bool,
     /// Track each frame from the frames before it only, as a live session
     /// does, and print each descriptor as soon as it is fitted. By default
-    /// the hand's depth is then steadied over the whole recording, so
-    /// output starts once every frame is tracked.
+    /// the joint angles and the hand's depth are then steadied over the
+    /// whole recording, so output starts once every frame is tracked.
     #[arg(long)]
     pub causal: bool,
 }

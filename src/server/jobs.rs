@@ -143,7 +143,7 @@ struct Run {
     next: usize,
     /// When smoothed, the passes so far; `None` for a causal job.
     passes: Option<Passes>,
-    /// The descriptors held back to have their depth steadied; `None` when
+    /// The descriptors held back to be steadied; `None` when
     /// each is written as it is fitted.
     held: Option<Vec<Descriptor>>,
 }

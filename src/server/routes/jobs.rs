@@ -43,8 +43,8 @@ pub struct SequenceOptions {
     #[serde(default)]
     pub smooth: bool,
     /// Track each frame from the frames before it only, as a live session
-    /// does. By default the hand's depth is steadied over the whole
-    /// recording once every frame is fitted. Default false.
+    /// does. By default the joint angles and the hand's depth are steadied
+    /// over the whole recording once every frame is fitted. Default false.
     #[serde(default)]
     pub causal: bool,
 }
