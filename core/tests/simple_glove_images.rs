@@ -75,7 +75,7 @@ fn a_short_rendered_simple_glove_sequence_is_tracked_from_its_detections_within_
     };
     for smoothing in [Smoothing::Depth, Smoothing::Causal] {
         let r = track_rendered(&config, |i| i as u64, smoothing, TrackerConfig::default());
-        // 8.0 mm steadied and 8.5 mm causal (10.0 and 10.2 before the
+        // 7.8 mm steadied and 8.5 mm causal (10.0 and 10.2 before the
         // ring rules and the angles steadied); the glove and wrist
         // thresholds shared with the unique glove gave 12.4 and 13.2.
         assert!(r.mpjpe_mm < 11.5, "{smoothing:?}: {r:?}");
@@ -108,7 +108,7 @@ fn a_finger_reappearing_far_from_its_curl_does_not_throw_the_hand_along_the_view
     // cheaper but still wrong pose 23 cm nearer the camera: 122.6 mm over
     // the 60 frames. With the searches also starting at the predicted
     // placement, and none taken that leaves the markers unexplained: 24.4 mm
-    // (19.5 mm since the recording's angles are steadied).
+    // (18.5 mm since the recording's angles are steadied).
     let r = track_as_synth_renders(944, Smoothing::Depth, TrackerConfig::default());
     assert!(r.mpjpe_mm < 40.0, "{r:?}");
 }

@@ -70,14 +70,17 @@ impl Default for DepthSmoothingConfig {
 /// frame measured as well as that frame's markers and constraints alone
 /// determine the angle (the fit's curvature, without the motion term).
 /// Tuning renders (60 frames, seeds 1101–1132): 640×480 simple glove 10.28
-/// → 9.39 mm, unique glove 8.20 → 7.50, 1280×720 simple 11.32 → 10.20;
-/// seeds 1201–1264 10.12 → 9.15; their exact marker lists 6.30 → 5.57
-/// (simple) and 3.65 → 3.21 mm (unique). Marker lists of seeds 911–914 (300
-/// frames): exact with occlusion 3.22 → 2.65 mm (1280×720: 3.05 → 2.36),
+/// → 9.28 mm, unique glove 8.20 → 7.14, 1280×720 simple 11.32 → 10.27;
+/// seeds 1201–1264 10.12 → 9.09; their exact marker lists 6.30 → 5.57
+/// (simple) and 3.65 → 2.78 mm (unique). Marker lists of seeds 911–914 (300
+/// frames): exact with occlusion 3.22 → 2.22 mm (1280×720: 3.05 → 2.06),
 /// 2 px noise with fast motion 10.53 → 10.58, the same with occlusion
-/// 12.80 → 12.45. Where every marker is seen and noisy it can lose: each
+/// 12.80 → 12.12. Where every marker is seen and noisy it can lose: each
 /// angle is steadied alone while the frame's fit had traded angle against
-/// orientation error (a slow tour with 2 px noise: 4.83 → 5.15 mm).
+/// orientation error (a slow tour with 2 px noise: 4.83 → 5.15 mm). The
+/// orientation is left as tracked: its quaternion's components steadied by
+/// the fit's own orientation variance moved these by 0.07 mm or less, and
+/// with four times that variance fast noisy motion lost 0.5 mm.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct AngleSmoothingConfig {
@@ -89,15 +92,26 @@ pub struct AngleSmoothingConfig {
     /// An angle farther from the filter's prediction than this many
     /// standard deviations of the difference counts as only that far, as
     /// [`DepthSmoothingConfig::outlier_gate`]: a frame whose correspondence
-    /// went wrong then does not bend its neighbours. 3 against off (0): 9.39
-    /// against 9.76 mm (640×480 simple), 10.20 against 10.41 (1280×720),
-    /// 5.57 against 5.76 (simple lists); 7.50 against 7.48 (unique). 0 turns
-    /// it off.
+    /// went wrong then does not bend its neighbours. 3 against off (0), with
+    /// the hidden curl counted at the fit's weight: 9.39 against 9.76 mm
+    /// (640×480 simple), 10.20 against 10.41 (1280×720), 5.57 against 5.76
+    /// (simple lists); 7.50 against 7.48 (unique). 2 and 5 did within
+    /// 0.2 mm of 3. 0 turns it off.
     pub outlier_gate: f64,
     /// Standard deviation (radians) given to an angle that a frame's markers
     /// and constraints leave undetermined: such a frame says next to nothing
     /// about it, and the smoother carries it across from the frames around.
     pub unmeasured_sigma: f64,
+    /// Weight of the hidden-curl pull ([`crate::fit::Stabilisers::hidden_curl`],
+    /// 5 in the fit) in what a frame counts as measured: the curl is a
+    /// guess at where a hidden finger went, and a recording has the frames
+    /// that saw it. Tuning sets, 5 (the fit's) against 2: 640×480 simple
+    /// glove renders 9.39 → 9.28 mm and 9.15 → 9.09 (seeds 1201–1264),
+    /// unique 7.50 → 7.14, 1280×720 simple 10.20 → 10.27; marker lists with
+    /// occlusion 2.65 → 2.22 (seeds 911–914) and 3.21 → 2.78 mm (unique,
+    /// 1101–1132). 0 gave 1.98 and 2.56 mm on the lists, but 10.53 mm at
+    /// 1280×720.
+    pub hidden_curl: f64,
 }
 
 impl Default for AngleSmoothingConfig {
@@ -107,6 +121,7 @@ impl Default for AngleSmoothingConfig {
             acceleration: 10.0,
             outlier_gate: 3.0,
             unmeasured_sigma: 1.0,
+            hidden_curl: 2.0,
         }
     }
 }

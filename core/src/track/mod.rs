@@ -296,6 +296,8 @@ impl Tracker {
             prior: Some(&weak),
             active: &ALL_ACTIVE,
         };
+        // The frame's fit config is set afresh at the next frame's start.
+        self.scratch.fit_config.stabilisers.hidden_curl = c.hidden_curl;
         let variance = self.scratch.fitter.posterior_variance(
             &self.scratch.fit_config,
             &problem,
