@@ -73,7 +73,7 @@ fn a_short_rendered_simple_glove_sequence_is_tracked_from_its_detections_within_
         seed: 5,
         ..SynthConfig::default()
     };
-    for smoothing in [Smoothing::Depth, Smoothing::Causal] {
+    for smoothing in [Smoothing::Steadied, Smoothing::Causal] {
         let r = track_rendered(&config, |i| i as u64, smoothing, TrackerConfig::default());
         // 7.8 mm steadied and 8.5 mm causal (10.0 and 10.2 before the
         // ring rules and the angles steadied); the glove and wrist
@@ -109,7 +109,7 @@ fn a_finger_reappearing_far_from_its_curl_does_not_throw_the_hand_along_the_view
     // the 60 frames. With the searches also starting at the predicted
     // placement, and none taken that leaves the markers unexplained: 24.4 mm
     // (18.5 mm since the recording's angles are steadied).
-    let r = track_as_synth_renders(944, Smoothing::Depth, TrackerConfig::default());
+    let r = track_as_synth_renders(944, Smoothing::Steadied, TrackerConfig::default());
     assert!(r.mpjpe_mm < 40.0, "{r:?}");
 }
 

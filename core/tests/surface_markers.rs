@@ -141,7 +141,7 @@ fn a_hand_riding_its_own_velocity_away_is_brought_back_to_the_depth_its_rings_gi
         let mut tracker = TrackerConfig::default();
         change(&mut tracker);
         let frame_seed = |i: usize| 1002 ^ ((i as u64) << 20);
-        track_rendered(&config, frame_seed, Smoothing::Depth, tracker).mpjpe_mm
+        track_rendered(&config, frame_seed, Smoothing::Steadied, tracker).mpjpe_mm
     };
     let checked = error(|_| {});
     let unchecked = error(|c| c.status.ring_size_tolerance = 0.0);

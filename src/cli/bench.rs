@@ -207,7 +207,7 @@ fn measure(name: &'static str, seq: &Sequence, repeat: usize) -> Result<Case, Cl
             .map(|f| (f.t, f.observations()))
             .collect();
         let mut out = Vec::with_capacity(text.len());
-        for d in track_recording(&tracker, &observed, Smoothing::Depth) {
+        for d in track_recording(&tracker, &observed, Smoothing::Steadied) {
             serde_json::to_writer(&mut out, &d).map_err(|e| CliError::Other(e.to_string()))?;
             out.write_all(b"\n")?;
         }

@@ -303,7 +303,7 @@ impl JobRegistry {
                 ahead: Vec::with_capacity(input.frames.len()),
                 behind: Vec::with_capacity(input.frames.len()),
             }),
-            held: (input.smoothing == Smoothing::Depth)
+            held: (input.smoothing == Smoothing::Steadied)
                 .then(|| Vec::with_capacity(input.frames.len())),
             frames: input.frames,
             next: 0,

@@ -32,9 +32,9 @@ pub enum Smoothing {
     /// Tracked causally, then the joint angles and the depth steadied over
     /// the whole recording ([`steady_recording`]): next to no extra cost.
     #[default]
-    Depth,
+    Steadied,
     /// Tracked forward and backward, the passes combined, then steadied
-    /// as `Depth`: twice the cost.
+    /// as `Steadied`: twice the cost.
     Passes,
 }
 
@@ -46,7 +46,7 @@ impl Smoothing {
             (true, true) => None,
             (true, false) => Some(Smoothing::Causal),
             (false, true) => Some(Smoothing::Passes),
-            (false, false) => Some(Smoothing::Depth),
+            (false, false) => Some(Smoothing::Steadied),
         }
     }
 }
@@ -60,7 +60,7 @@ pub fn track_recording(
 ) -> Vec<Descriptor> {
     let (mut descriptors, tracker) = match smoothing {
         Smoothing::Passes => track_passes(setup, frames),
-        Smoothing::Causal | Smoothing::Depth => {
+        Smoothing::Causal | Smoothing::Steadied => {
             let mut tracker = setup.fresh();
             let d = frames.iter().map(|(t, o)| tracker.track(*t, o)).collect();
             (d, tracker)

@@ -408,7 +408,7 @@ fn steadying_the_depth_helps_a_noisy_recording_and_leaves_an_exact_one_be() {
     for (noise, seed) in [(2.0, 41), (0.0, 42)] {
         let frames = recorded(&hand, &camera, &truth, noise, seed);
         let causal = track_recording(&setup, &frames, Smoothing::Causal);
-        let steadied = track_recording(&setup, &frames, Smoothing::Depth);
+        let steadied = track_recording(&setup, &frames, Smoothing::Steadied);
         let (c, s) = (
             mean_mpjpe(&causal, &hand, &truth),
             mean_mpjpe(&steadied, &hand, &truth),
@@ -463,12 +463,12 @@ fn steadying_the_angles_helps_a_recording_with_hidden_markers_and_leaves_an_exac
         let (camera, hand, frames, truth) = recording(occlusion);
         let setup = Tracker::new(camera.clone(), hand.clone(), TrackerConfig::default());
         let held = Tracker::new(camera, hand.clone(), without_angle_smoothing());
-        let steadied = track_recording(&setup, &frames, Smoothing::Depth);
+        let steadied = track_recording(&setup, &frames, Smoothing::Steadied);
         assert!(steadied.iter().all(|d| d.quality.angle_variance.is_some()));
         let (s, h) = (
             mean_mpjpe(&steadied, &hand, &truth),
             mean_mpjpe(
-                &track_recording(&held, &frames, Smoothing::Depth),
+                &track_recording(&held, &frames, Smoothing::Steadied),
                 &hand,
                 &truth,
             ),
