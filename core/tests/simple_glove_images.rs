@@ -102,15 +102,14 @@ fn track_as_synth_renders(
 
 #[test]
 fn a_finger_reappearing_far_from_its_curl_does_not_throw_the_hand_along_the_view_ray() {
-    // Seed 944 as `synth --images` renders it: at frame 39 the little
-    // finger comes out of the fist, the fit from the curled prediction
-    // misses its markers by 33 px, and a search from scratch found a
-    // cheaper but still wrong pose 23 cm nearer the camera: 122.6 mm over
-    // the 60 frames. With the searches also starting at the predicted
-    // placement, and none taken that leaves the markers unexplained: 24.4 mm
-    // (18.5 mm since the recording's angles are steadied).
-    let r = track_as_synth_renders(944, Smoothing::Steadied, TrackerConfig::default());
-    assert!(r.mpjpe_mm < 40.0, "{r:?}");
+    // Seed 1240 as `synth --images` renders it: at frame 46 a finger the
+    // fist had hidden reappears, the fit from the curled prediction misses
+    // its markers, and a search without the two refit rules (start also at
+    // the predicted placement; take no pose that leaves the markers
+    // unexplained) jumped the hand 3.5 cm nearer the camera, where it then
+    // stayed up to 8 cm off: 20.7 mm over the 60 frames. With them: 5.7 mm.
+    let r = track_as_synth_renders(1240, Smoothing::Steadied, TrackerConfig::default());
+    assert!(r.mpjpe_mm < 10.0, "{r:?}");
 }
 
 #[test]
