@@ -462,6 +462,18 @@ async fn bad_session_settings_get_problem_documents() {
         "longer than 20 cm",
     )
     .await;
+    // Arrays where objects belong (serde would take them as the fields in order).
+    for body in [
+        json!({"camera": Camera::vga(), "hand": []}),
+        json!({"camera": [640.0, 480.0, 500.0, 500.0, 320.0, 240.0]}),
+    ] {
+        assert_problem(
+            post(body.to_string(), "application/json").await.unwrap(),
+            422,
+            "expected a map",
+        )
+        .await;
+    }
     let glove = json!({"camera": Camera::vga(), "glove": 7});
     assert_problem(
         post(glove.to_string(), "application/json").await.unwrap(),

@@ -18,12 +18,25 @@ pub const MARKER_MARGIN: f64 = 1.0;
 /// A recorded or synthetic sequence.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Sequence {
+    #[serde(deserialize_with = "from_object")]
     pub camera: Camera,
-    #[serde(default)]
+    #[serde(default, deserialize_with = "from_object")]
     pub hand: HandSpec,
     #[serde(default)]
     pub glove: GloveSpec,
     pub frames: Vec<Frame>,
+}
+
+/// Deserializes a struct from a JSON object only. Serde's derived
+/// `Deserialize` also takes a struct from an array of its fields in order,
+/// so `"hand": []` would pass as the default hand.
+pub fn from_object<'de, D, T>(deserializer: D) -> Result<T, D::Error>
+where
+    D: serde::Deserializer<'de>,
+    T: serde::de::DeserializeOwned,
+{
+    let map = serde_json::Map::<String, serde_json::Value>::deserialize(deserializer)?;
+    T::deserialize(serde_json::Value::Object(map)).map_err(serde::de::Error::custom)
 }
 
 /// The user's hand: the default adult hand unless one of `hand_length`,

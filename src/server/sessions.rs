@@ -8,7 +8,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use base64::Engine;
-use glovetrack_core::sequence::{GloveSpec, HandSpec};
+use glovetrack_core::sequence::{GloveSpec, HandSpec, from_object};
 use glovetrack_core::{Camera, Descriptor, Frame, Observation, Tracker, TrackerConfig};
 use serde::{Deserialize, Serialize};
 
@@ -19,8 +19,9 @@ use super::workers::{Lane, Overflow, SubmitError, WorkerPool};
 /// What a session is created from: `{camera, hand?, glove?}`.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct SessionSettings {
+    #[serde(deserialize_with = "from_object")]
     pub camera: Camera,
-    #[serde(default)]
+    #[serde(default, deserialize_with = "from_object")]
     pub hand: HandSpec,
     #[serde(default)]
     pub glove: GloveSpec,
