@@ -21,7 +21,7 @@ pub struct Pose {
     pub position: Vector3<f64>,
     /// Rotation from the hand frame to the camera frame.
     pub orientation: UnitQuaternion<f64>,
-    /// Joint angles in parameter order ([`crate::ANGLE_NAMES`]).
+    /// Joint angles in parameter order ([`crate::model::ANGLE_NAMES`]).
     pub angles: [f64; NUM_ANGLES],
 }
 
