@@ -296,14 +296,18 @@ impl Tracker {
             prior: Some(&weak),
             active: &ALL_ACTIVE,
         };
-        // The frame's fit config is set afresh at the next frame's start.
-        self.scratch.fit_config.stabilisers.hidden_curl = c.hidden_curl;
+        // The curl's weight as a measurement, not as the fit's pull.
+        let fit_curl = std::mem::replace(
+            &mut self.scratch.fit_config.stabilisers.hidden_curl,
+            c.hidden_curl,
+        );
         let variance = self.scratch.fitter.posterior_variance(
             &self.scratch.fit_config,
             &problem,
             &outcome.fit.pose,
-        )?;
-        Some(std::array::from_fn(|a| variance[ANGLES + a]))
+        );
+        self.scratch.fit_config.stabilisers.hidden_curl = fit_curl;
+        variance.map(|v| std::array::from_fn(|a| v[ANGLES + a]))
     }
 
     /// Tracks a marker frame of a sequence (image frames carry no observations
