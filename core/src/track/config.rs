@@ -31,6 +31,17 @@ pub struct DepthSmoothingConfig {
     /// spread × √markers): the scale error of its fit, inflated for what
     /// the per-frame fit and its motion term already did with the noise.
     pub noise_scale: f64,
+    /// A frame whose markers name only their finger and that uses fewer
+    /// than three palm points (wrist, thumb CMC, MCPs) counts its depth as
+    /// this many times less certain: its few finger markers fix the depth
+    /// only through the fingers' curl, which they leave free, so a fit can
+    /// shrink the curl for the depth and ride its own motion away. On the
+    /// simple glove's tuning renders (640×480, seeds 1101–1164 and
+    /// 1201–1264, 60 frames; 2 % of frames unanchored) MPJPE went 9.14 and
+    /// 9.09 → 9.02 and 8.89 mm (10: 9.03 and 9.04); on labelled markers the
+    /// same rule cost 0.58 mm on noisy fast occluded lists (seeds 911–914),
+    /// where the DIP markers fix the curl.
+    pub unanchored_scale: f64,
     /// Spectral density of the depth's acceleration, m²/s³.
     pub acceleration: f64,
     /// A frame moves at most this many of its own standard deviations.
@@ -54,6 +65,7 @@ impl Default for DepthSmoothingConfig {
     fn default() -> Self {
         DepthSmoothingConfig {
             noise_scale: 10.0,
+            unanchored_scale: 30.0,
             acceleration: 0.5,
             max_shift_sigmas: 3.0,
             outlier_gate: 2.0,
@@ -269,6 +281,23 @@ pub struct CorrespondenceConfig {
     /// A used marker farther than this from the fitted model (millimetres at
     /// the hand's depth) is set aside as an outlier and the fit redone.
     pub outlier_mm: f64,
+    /// A candidate that names only its finger may take a point only within
+    /// this distance of the point's projection (millimetres at the hand's
+    /// depth); farther ones are left out as spurious. 0 (the default) sets
+    /// no bound. Without it a finger-coloured blob across the frame is
+    /// forced onto the finger whenever the finger has a point to spare (a
+    /// render's thumb held its tip on its MCP marker for 25 frames after one
+    /// such frame), so it suits scenes with clutter in the glove's colours:
+    /// on noisy fast simple-glove lists with spurious markers and occlusion
+    /// (seeds 911–914) MPJPE went 31.35 mm without it → 30.90 at 120 mm,
+    /// 25.46 at 80, 26.83 at 60, 30.11 at 40 (at 80 better on three of the
+    /// four, the fourth equal). It is off by default because a finger the
+    /// prediction has wrong by more than the gate cannot get its markers
+    /// back: on a render where a finger reappears from a fist (seed 1240)
+    /// 80 mm took MPJPE from 5.7 to 17.5 mm, and the simple glove's tuning
+    /// renders (seeds 1101–1164 / 1201–1264) went 9.02 / 8.89 → 9.05 /
+    /// 9.18 mm.
+    pub gate_mm: f64,
     /// Cost (in squared marker σ) of each point the fitted hand would show
     /// but that has no marker; 0 turns off reasoning about hidden points.
     pub hidden_weight: f64,
@@ -302,6 +331,7 @@ impl Default for CorrespondenceConfig {
             ambiguity_px: 3.0,
             max_tentative_fits: 4,
             outlier_mm: 15.0,
+            gate_mm: 0.0,
             hidden_weight: 4.0,
             leave_out_spurious: false,
             image_wrist_weight: 0.3,

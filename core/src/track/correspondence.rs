@@ -25,7 +25,7 @@ const RANKED: usize = 6;
 
 /// Palm points a frame with finger-labelled candidates needs before a
 /// troubled fit may restart elsewhere.
-const MIN_PALM_ANCHORS: usize = 3;
+pub(super) const MIN_PALM_ANCHORS: usize = 3;
 
 /// Slot value for a point that takes no candidate.
 const NO_CANDIDATE: u8 = u8::MAX;
@@ -167,25 +167,49 @@ impl Ranking {
 }
 
 /// Every assignment of `candidates` onto `points` that places as many
-/// candidates as it can (min of the two counts) — or, with `leave_out_px`,
-/// also one fewer — ranked by the summed squared distance of each placed
-/// candidate to its point's projection, plus `leave_out_px`² for a
-/// candidate left out beyond the count. (Leaving one out is never decided
-/// by the distances alone: see [`Ranking::leaves_out`].)
+/// candidates as it can — or, with `leave_out_px`, also one fewer — ranked
+/// by the summed squared distance of each placed candidate to its point's
+/// projection, plus `leave_out_px`² for a candidate left out beyond the
+/// count. (Leaving one out is never decided by the distances alone: see
+/// [`Ranking::leaves_out`].) No candidate goes to a point whose projection
+/// is farther than `gate_px`, so a finger-coloured blob far from the finger
+/// is not forced onto it because the counts allow.
 pub(super) fn rank(
     points: &FingerPoints,
     candidates: &FingerCandidates,
     projected: &[Vector2<f64>; NUM_JOINTS],
     leave_out_px: Option<f64>,
+    gate_px: f64,
 ) -> Ranking {
     struct Search<'a> {
         points: &'a FingerPoints,
         candidates: &'a FingerCandidates,
         projected: &'a [Vector2<f64>; NUM_JOINTS],
+        gate: f64,
         most: usize,
         spare: usize,
         leave_out: f64,
         ranking: Ranking,
+    }
+    impl Search<'_> {
+        /// Squared distance of candidate `c` to point slot `k`, if within the gate.
+        fn reach(&self, k: usize, c: usize) -> Option<f64> {
+            let d = (self.candidates.uv[c] - self.projected[self.points.joints[k]]).norm_squared();
+            (d <= self.gate).then_some(d)
+        }
+    }
+    /// The most candidates any assignment from slot `k` on can place.
+    fn placeable(s: &Search, k: usize, used: u32) -> usize {
+        if k == s.points.count {
+            return 0;
+        }
+        let mut most = placeable(s, k + 1, used);
+        for c in (0..s.candidates.count).filter(|c| used & (1 << c) == 0) {
+            if s.reach(k, c).is_some() {
+                most = most.max(1 + placeable(s, k + 1, used | 1 << c));
+            }
+        }
+        most
     }
     fn visit(s: &mut Search, k: usize, used: u32, placed: usize, score: f64, a: Assignment) {
         if k == s.points.count {
@@ -199,27 +223,27 @@ pub(super) fn rank(
         if placed == s.most {
             return;
         }
-        let p = s.projected[s.points.joints[k]];
         for c in (0..s.candidates.count).filter(|c| used & (1 << c) == 0) {
+            let Some(d) = s.reach(k, c) else {
+                continue;
+            };
             let mut next = a;
             next.slots[k] = c as u8;
-            let d = (s.candidates.uv[c] - p).norm_squared();
             visit(s, k + 1, used | 1 << c, placed + 1, score + d, next);
         }
     }
-    let most = points.count.min(candidates.count);
     let mut search = Search {
         points,
         candidates,
         projected,
-        most,
+        gate: gate_px * gate_px,
+        most: 0,
         spare: usize::from(leave_out_px.is_some()),
         leave_out: leave_out_px.map_or(0.0, |px| px * px),
-        ranking: Ranking {
-            most,
-            ..Ranking::default()
-        },
+        ranking: Ranking::default(),
     };
+    search.most = placeable(&search, 0, 0);
+    search.ranking.most = search.most;
     visit(&mut search, 0, 0, 0, 0.0, Assignment::default());
     search.ranking
 }
@@ -398,6 +422,7 @@ impl Tracker {
     ) -> u32 {
         let projected = self.project_all(pose);
         let leave_out_px = self.leave_out_px(pose);
+        let gate_px = self.gate_px(pose);
         let mut rankings = [Ranking::default(); 5];
         for f in Finger::ALL {
             let points = FingerPoints::of(f, &self.marked);
@@ -406,6 +431,7 @@ impl Tracker {
                 &self.scratch.fingers[f.index()],
                 &projected,
                 leave_out_px,
+                gate_px,
             );
             let choice = &mut self.scratch.finger_choices[f.index()];
             *choice = FingerChoice {
@@ -433,6 +459,16 @@ impl Tracker {
         let c = &self.config.correspondence;
         c.leave_out_spurious
             .then(|| c.outlier_mm / self.mm_per_px(pose))
+    }
+
+    /// How far from a point's projection a candidate may be and still take
+    /// it: [`super::CorrespondenceConfig::gate_mm`], in pixels at the hand
+    /// (unbounded when that is not positive).
+    fn gate_px(&self, pose: &Pose) -> f64 {
+        match self.config.correspondence.gate_mm {
+            mm if mm > 0.0 => mm / self.mm_per_px(pose),
+            _ => f64::INFINITY,
+        }
     }
 
     /// The fit cost of leaving one candidate out: what a marker at the
@@ -642,6 +678,7 @@ impl Tracker {
                 &self.scratch.fingers[f.index()],
                 &projected,
                 self.leave_out_px(pose),
+                self.gate_px(pose),
             );
             let Some((best, _)) = ranking.best() else {
                 continue;
@@ -759,7 +796,7 @@ mod tests {
         let points = FingerPoints::of(Finger::Index, &simple_marks());
         let projected = projected_index_finger([(100.0, 100.0), (100.0, 60.0), (100.0, 30.0)]);
         let c = candidates(&[(101.0, 31.0), (99.0, 101.0), (100.0, 62.0)]);
-        let ranking = rank(&points, &c, &projected, Some(20.0));
+        let ranking = rank(&points, &c, &projected, Some(20.0), f64::INFINITY);
         let (best, score) = ranking.best().unwrap();
         assert_eq!(best.slots[..3], [1, 2, 0]);
         assert!((score - (1.0 + 1.0 + 4.0 + 1.0 + 1.0)).abs() < 1e-9);
@@ -772,12 +809,12 @@ mod tests {
         let points = FingerPoints::of(Finger::Index, &simple_marks());
         let projected = projected_index_finger([(100.0, 100.0), (100.0, 60.0), (100.0, 30.0)]);
         let extra = candidates(&[(100.0, 30.0), (160.0, 80.0), (100.0, 100.0), (100.0, 60.0)]);
-        let (best, _) = rank(&points, &extra, &projected, Some(20.0))
+        let (best, _) = rank(&points, &extra, &projected, Some(20.0), f64::INFINITY)
             .best()
             .unwrap();
         assert_eq!(best.slots[..3], [2, 3, 0]);
         let fewer = candidates(&[(100.0, 31.0), (100.0, 99.0)]);
-        let (best, _) = rank(&points, &fewer, &projected, Some(20.0))
+        let (best, _) = rank(&points, &fewer, &projected, Some(20.0), f64::INFINITY)
             .best()
             .unwrap();
         assert_eq!(best.candidate(0), Some(1));
@@ -790,13 +827,33 @@ mod tests {
         let points = FingerPoints::of(Finger::Index, &simple_marks());
         let projected = projected_index_finger([(100.0, 100.0), (100.0, 60.0), (100.0, 30.0)]);
         let far = candidates(&[(400.0, 400.0), (420.0, 380.0), (100.0, 31.0)]);
-        let ranking = rank(&points, &far, &projected, Some(20.0));
+        let ranking = rank(&points, &far, &projected, Some(20.0), f64::INFINITY);
         let (best, _) = ranking.best().unwrap();
         let placed = (0..3).filter(|k| best.candidate(*k).is_some()).count();
         assert_eq!(placed, 2);
         assert_eq!(ranking.leaves_out(0), 1);
-        let ranking = rank(&points, &far, &projected, None);
+        let ranking = rank(&points, &far, &projected, None, f64::INFINITY);
         assert_eq!(ranking.leaves_out(0), 0);
+    }
+
+    #[test]
+    fn a_candidate_beyond_the_gate_is_not_forced_onto_a_point_the_finger_has_to_spare() {
+        let points = FingerPoints::of(Finger::Index, &simple_marks());
+        let projected = projected_index_finger([(100.0, 100.0), (100.0, 60.0), (100.0, 30.0)]);
+        // The tip is hidden; a finger-coloured blob lies 150 px off.
+        let c = candidates(&[(100.0, 61.0), (250.0, 100.0), (101.0, 99.0)]);
+        let (open, _) = rank(&points, &c, &projected, None, f64::INFINITY)
+            .best()
+            .unwrap();
+        assert!(open.slots[..3].contains(&1), "{:?}", open.slots);
+        let gated = rank(&points, &c, &projected, None, 40.0);
+        let (best, _) = gated.best().unwrap();
+        assert_eq!(best.slots[..3], [2, 0, NO_CANDIDATE]);
+        assert_eq!(gated.leaves_out(0), 0);
+        // Nothing within reach: nothing placed.
+        let far = candidates(&[(400.0, 400.0)]);
+        let (none, _) = rank(&points, &far, &projected, None, 40.0).best().unwrap();
+        assert!((0..3).all(|k| none.candidate(k).is_none()));
     }
 
     #[test]
@@ -829,7 +886,9 @@ mod tests {
         for (k, j) in Finger::Ring.joints().into_iter().enumerate() {
             projected[j.index()] = Vector2::new(3.0 - k as f64, 0.0);
         }
-        let (best, score) = rank(&points, &c, &projected, Some(20.0)).best().unwrap();
+        let (best, score) = rank(&points, &c, &projected, Some(20.0), f64::INFINITY)
+            .best()
+            .unwrap();
         assert_eq!(best.slots, [3, 2, 1, 0]);
         assert!(score < 1e-12);
     }

@@ -12,7 +12,8 @@
 
 use nalgebra::Vector3;
 
-use super::Tracker;
+use super::correspondence::MIN_PALM_ANCHORS;
+use super::{DepthSmoothingConfig, Tracker};
 use crate::descriptor::{Descriptor, Params, Status};
 use crate::model::{Joint, NUM_ANGLES, NUM_JOINTS, Pose, forward_kinematics};
 use crate::sequence::{Label, Observation};
@@ -299,7 +300,7 @@ pub fn smooth_depth(tracker: &Tracker, descriptors: &mut [Descriptor]) {
     let config = &tracker.config().depth;
     let measured: Vec<Option<(f64, f64)>> = descriptors
         .iter()
-        .map(|d| depth_measurement(d, config.noise_scale))
+        .map(|d| depth_measurement(d, config))
         .collect();
     let times: Vec<f64> = descriptors.iter().map(|d| d.t).collect();
     let smoothed = rts_scalar(&times, &measured, config.acceleration, config.outlier_gate);
@@ -370,7 +371,7 @@ fn centroid(d: &Descriptor) -> Vector3<f64> {
 }
 
 /// A frame's centroid depth and its variance (m²), or `None` for a lost frame.
-fn depth_measurement(d: &Descriptor, noise_scale: f64) -> Option<(f64, f64)> {
+fn depth_measurement(d: &Descriptor, config: &DepthSmoothingConfig) -> Option<(f64, f64)> {
     if d.status == Status::Lost {
         return None;
     }
@@ -393,7 +394,12 @@ fn depth_measurement(d: &Descriptor, noise_scale: f64) -> Option<(f64, f64)> {
     // Below this the RMS says more about the model than about the markers.
     const MIN_RMS_PX: f64 = 0.05;
     let markers = (d.used.len().max(1) as f64).sqrt();
-    let sigma = noise_scale * depth * d.quality.rms_px.max(MIN_RMS_PX) / (spread * markers);
+    let mut sigma =
+        config.noise_scale * depth * d.quality.rms_px.max(MIN_RMS_PX) / (spread * markers);
+    let palm = d.used.iter().filter(|j| j.is_palm()).count();
+    if !d.correspondence.is_empty() && palm < MIN_PALM_ANCHORS {
+        sigma *= config.unanchored_scale;
+    }
     Some((depth, sigma * sigma))
 }
 
@@ -478,6 +484,46 @@ fn rts_scalar(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::detect::Glove;
+    use crate::sequence::GloveName;
+    use crate::synth::{SynthConfig, generate};
+    use crate::track::TrackerConfig;
+
+    #[test]
+    fn a_simple_glove_frame_without_palm_points_counts_its_depth_as_far_less_certain() {
+        let seq = generate(&SynthConfig {
+            frames: 1,
+            seed: 7,
+            glove: GloveName::Simple,
+            ..Default::default()
+        })
+        .unwrap();
+        let hand = seq.hand.geometry().unwrap();
+        let mut tracker = Tracker::new(seq.camera.clone(), hand, TrackerConfig::default())
+            .with_markers(&Glove::simple().markers);
+        let frame = &seq.frames[0];
+        let anchored = tracker.track(frame.t, &frame.observations());
+        assert!(!anchored.correspondence.is_empty());
+        assert!(anchored.used.iter().filter(|j| j.is_palm()).count() >= MIN_PALM_ANCHORS);
+        let mut unanchored = anchored.clone();
+        unanchored.used.retain(|j| !j.is_palm());
+        let config = DepthSmoothingConfig::default();
+        let variance = |d: &Descriptor| depth_measurement(d, &config).unwrap().1;
+        // The variance goes as 1 / markers, and as the scale² without the palm.
+        let fewer = anchored.used.len() as f64 / unanchored.used.len() as f64;
+        let ratio = variance(&unanchored) / variance(&anchored);
+        approx::assert_relative_eq!(
+            ratio,
+            config.unanchored_scale.powi(2) * fewer,
+            epsilon = 1e-9
+        );
+        // Markers that name their joint fix the curl: no such penalty.
+        unanchored.correspondence.clear();
+        let mut labelled = anchored.clone();
+        labelled.correspondence.clear();
+        let ratio = variance(&unanchored) / variance(&labelled);
+        approx::assert_relative_eq!(ratio, fewer, epsilon = 1e-9);
+    }
 
     #[test]
     fn one_runaway_depth_does_not_drag_the_frames_before_it() {
