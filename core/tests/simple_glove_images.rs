@@ -113,6 +113,24 @@ fn a_finger_reappearing_far_from_its_curl_does_not_throw_the_hand_along_the_view
 }
 
 #[test]
+fn with_a_cost_for_skipped_points_a_lone_marker_past_the_mcp_is_taken_for_the_pip() {
+    // Seed 1221 as `synth --images` renders it: fingers that hide their
+    // tips keep their PIP rings, and taking such a ring for the tip bent
+    // the finger back on itself for frames on end: 12.5 mm over the 60
+    // frames without the cost, 7.5 mm with it at 12.
+    let track = |skipped_point_cost| {
+        let mut tracker = TrackerConfig::default();
+        tracker.correspondence.skipped_point_cost = skipped_point_cost;
+        track_as_synth_renders(1221, Smoothing::Steadied, tracker)
+    };
+    let (weighed, free) = (track(12.0), track(0.0));
+    assert!(
+        weighed.mpjpe_mm < 0.8 * free.mpjpe_mm,
+        "{weighed:?} vs {free:?}"
+    );
+}
+
+#[test]
 fn a_search_does_not_move_a_hand_seen_without_its_palm_far_along_the_view_ray() {
     // Seed 1106 as `synth --images` renders it: in its last frame a small
     // fist shows only PIPs and tips, the fit from the prediction misses

@@ -301,6 +301,27 @@ pub struct CorrespondenceConfig {
     /// Cost (in squared marker σ) of each point the fitted hand would show
     /// but that has no marker; 0 turns off reasoning about hidden points.
     pub hidden_weight: f64,
+    /// Markers that name only their finger: cost (in squared marker σ) of
+    /// an assignment that leaves a point without a candidate while a point
+    /// farther out on the finger takes one — a seen tip with its PIP
+    /// hidden — and such a best assignment is always weighed against the
+    /// others by tentative fits. A finger hides its tip long before its PIP:
+    /// on the simple glove's tuning renders (640×480, seeds 1101–1164 and
+    /// 1201–1264) the truth showed a tip without its PIP in 1–4 % of finger
+    /// frames and a PIP without its tip in 22–47 %, yet without this cost
+    /// the tracker chose "tip seen, PIP hidden" 2159 times and was wrong in
+    /// 1138 of them. There MPJPE went 9.02 / 8.89 → 8.88 / 8.71 mm (4: 8.87 /
+    /// 8.79; 30: 9.10 / 8.90), at 1280×720 (seeds 1101–1132) 10.28 → 9.72,
+    /// and the frames with a swapped marker fell from 1390 to 489. Exact
+    /// occluded lists (seeds 911–914): 4.33 → 3.95 mm, with DIP markers
+    /// 3.26 → 3.07. Off (0) by default for now: at 4, 12 and 30 it sends
+    /// render 1240 (its test guards the hand against runaways along the
+    /// view ray) from 5.6 to 15.7–19.5 mm. The cost does not cause that
+    /// runaway; it only changes which way the sequence falls. From frame 43
+    /// the hand recedes, seen only by finger markers, and both settings fit
+    /// them to 0.1–1 px at depths 4–6 cm wrong. Without the cost it happens
+    /// to come back at frame 49, with it it does not.
+    pub skipped_point_cost: f64,
     /// Markers that name only their finger: let a finger's assignment leave
     /// one candidate out as spurious (beyond those the counts force) when
     /// its tentative fit says so. Off by default: on exact markers with
@@ -333,6 +354,7 @@ impl Default for CorrespondenceConfig {
             outlier_mm: 15.0,
             gate_mm: 0.0,
             hidden_weight: 4.0,
+            skipped_point_cost: 0.0,
             leave_out_spurious: false,
             image_wrist_weight: 0.3,
             mostly_hidden_ring_weight: 0.1,

@@ -120,6 +120,16 @@ impl Assignment {
     fn candidate(&self, k: usize) -> Option<usize> {
         (self.slots[k] != NO_CANDIDATE).then_some(self.slots[k] as usize)
     }
+
+    /// Points left without a candidate while a point farther out takes one.
+    fn gaps(&self) -> usize {
+        (0..MAX_FINGER_POINTS)
+            .filter(|&k| {
+                self.candidate(k).is_none()
+                    && (k + 1..MAX_FINGER_POINTS).any(|j| self.candidate(j).is_some())
+            })
+            .count()
+    }
 }
 
 /// The best few assignments of one finger, each with its summed squared
@@ -471,6 +481,11 @@ impl Tracker {
         }
     }
 
+    /// [`super::CorrespondenceConfig::skipped_point_cost`].
+    fn gap_cost(&self) -> f64 {
+        self.config.correspondence.skipped_point_cost
+    }
+
     /// The fit cost of leaving one candidate out: what a marker at the
     /// outlier distance costs.
     fn leave_out_cost(&self, pose: &Pose) -> f64 {
@@ -483,7 +498,7 @@ impl Tracker {
     /// ratio and offset (the same test as for labelled candidates). Leaving
     /// a candidate out is for the fit to judge, never the distances alone.
     fn clearly_wins(&self, ranking: &Ranking) -> bool {
-        if ranking.leaves_out(0) > 0 {
+        if ranking.leaves_out(0) > 0 || self.gap_cost() > 0.0 && ranking.entries[0].0.gaps() > 0 {
             return false;
         }
         let c = &self.config.correspondence;
@@ -506,6 +521,9 @@ impl Tracker {
         let leave_out_cost = self.leave_out_cost(pose);
         let c = &self.config.correspondence;
         let limit = c.ambiguity_ratio * ranking.entries[0].1.sqrt() + c.ambiguity_px;
+        let gap_cost = self.gap_cost();
+        // A best that leaves a point empty inside the finger is weighed against all.
+        let thorough = thorough || gap_cost > 0.0 && ranking.entries[0].0.gaps() > 0;
         let mut costs = [f64::INFINITY; RANKED];
         let mut fits = 0;
         for (r, (assignment, score)) in ranking.entries[..ranking.count].iter().enumerate() {
@@ -519,6 +537,7 @@ impl Tracker {
             fits += 1;
             costs[r] = fit.cost.total()
                 + ranking.leaves_out(r) as f64 * leave_out_cost
+                + assignment.gaps() as f64 * gap_cost
                 + self.hidden_contradictions(f, &targets, &fit.pose);
         }
         let (winner, cost) = costs
@@ -854,6 +873,17 @@ mod tests {
         let far = candidates(&[(400.0, 400.0)]);
         let (none, _) = rank(&points, &far, &projected, None, 40.0).best().unwrap();
         assert!((0..3).all(|k| none.candidate(k).is_none()));
+    }
+
+    #[test]
+    fn a_point_left_empty_inside_the_finger_counts_as_a_gap_and_one_past_its_end_does_not() {
+        let with = |slots: [u8; MAX_FINGER_POINTS]| Assignment { slots }.gaps();
+        let n = NO_CANDIDATE;
+        assert_eq!(with([0, 1, 2, n]), 0);
+        assert_eq!(with([0, 1, n, n]), 0);
+        assert_eq!(with([0, n, 1, n]), 1);
+        assert_eq!(with([n, n, 0, n]), 2);
+        assert_eq!(with([n, 0, n, 1]), 2);
     }
 
     #[test]
