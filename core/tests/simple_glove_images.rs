@@ -84,12 +84,15 @@ fn a_short_rendered_simple_glove_sequence_is_tracked_from_its_detections_within_
 }
 
 /// The simple-glove sequence of `seed` as `synth --frames 60
-/// --proportion-jitter 0.05 --glove simple --images` renders it, tracked.
+/// --proportion-jitter 0.05 --glove simple --images` renders it, tracked
+/// with the default tuning as `tune` changes it.
 fn track_as_synth_renders(
     seed: u64,
     smoothing: Smoothing,
-    tracker: TrackerConfig,
+    tune: impl FnOnce(&mut TrackerConfig),
 ) -> glovetrack_core::eval::EvalReport {
+    let mut tracker = TrackerConfig::default();
+    tune(&mut tracker);
     let config = SynthConfig {
         glove: GloveName::Simple,
         frames: 60,
@@ -108,7 +111,7 @@ fn a_finger_reappearing_far_from_its_curl_does_not_throw_the_hand_along_the_view
     // the predicted placement; take no pose that leaves the markers
     // unexplained) jumped the hand 3.5 cm nearer the camera, where it then
     // stayed up to 8 cm off: 20.7 mm over the 60 frames. With them: 5.7 mm.
-    let r = track_as_synth_renders(1240, Smoothing::Steadied, TrackerConfig::default());
+    let r = track_as_synth_renders(1240, Smoothing::Steadied, |_| {});
     assert!(r.mpjpe_mm < 10.0, "{r:?}");
 }
 
@@ -118,10 +121,10 @@ fn with_a_cost_for_skipped_points_a_lone_marker_past_the_mcp_is_taken_for_the_pi
     // tips keep their PIP rings, and taking such a ring for the tip bent
     // the finger back on itself for frames on end: 12.5 mm over the 60
     // frames without the cost, 7.5 mm with it at 12.
-    let track = |skipped_point_cost| {
-        let mut tracker = TrackerConfig::default();
-        tracker.correspondence.skipped_point_cost = skipped_point_cost;
-        track_as_synth_renders(1221, Smoothing::Steadied, tracker)
+    let track = |cost| {
+        track_as_synth_renders(1221, Smoothing::Steadied, |t| {
+            t.correspondence.skipped_point_cost = cost;
+        })
     };
     let (weighed, free) = (track(12.0), track(0.0));
     assert!(
@@ -137,10 +140,10 @@ fn a_search_does_not_move_a_hand_seen_without_its_palm_far_along_the_view_ray() 
     // them by 10 px, and the search found an exact fit 0.22 m nearer the
     // camera. Live: 10.57 mm over the 60 frames against 14.09 mm with the
     // depth left free.
-    let track = |unanchored_depth_jump| {
-        let mut tracker = TrackerConfig::default();
-        tracker.status.unanchored_depth_jump = unanchored_depth_jump;
-        track_as_synth_renders(1106, Smoothing::Causal, tracker)
+    let track = |jump| {
+        track_as_synth_renders(1106, Smoothing::Causal, |t| {
+            t.status.unanchored_depth_jump = jump;
+        })
     };
     let (held, free) = (
         track(TrackerConfig::default().status.unanchored_depth_jump),
