@@ -312,6 +312,33 @@ fn a_missing_file_and_a_bad_flag_fail_without_a_panic() {
 }
 
 #[test]
+fn a_reader_that_has_gone_away_ends_each_report_with_a_one_line_error_not_a_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let seq = synth(dir.path(), "seq.json", &[]);
+    let seq = seq.to_str().unwrap();
+    for args in [
+        vec!["track", seq],
+        vec!["eval", seq],
+        vec!["eval", seq, "--json"],
+    ] {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_glovetrack"))
+            .args(&args)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .expect("the binary runs");
+        // Closed before the command writes anything: every write fails.
+        drop(child.stdout.take());
+        let out = child.wait_with_output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
+        assert_eq!(stderr.lines().count(), 1, "{args:?}: {stderr}");
+        assert!(stderr.starts_with("glovetrack: "), "{args:?}: {stderr}");
+    }
+}
+
+#[test]
 fn bench_reports_every_case_as_json() {
     let out = glovetrack(&["bench", "--frames", "30", "--repeat", "1", "--json"]);
     assert!(

@@ -72,13 +72,13 @@ pub fn run(args: BenchArgs) -> Result<(), CliError> {
     let peak = peak_memory_kib();
     if args.json {
         let report = serde_json::json!({"cases": results, "peak_memory_kib": peak, "threads": 1});
-        println!(
+        say!(
             "{}",
             serde_json::to_string_pretty(&report).map_err(|e| CliError::Other(e.to_string()))?
-        );
+        )?;
         return Ok(());
     }
-    println!(
+    say!(
         "{:<36} {:>9} {:>8} {:>9} {:>8} {:>11} {:>10} {:>7}",
         "case (one core)",
         "fit µs",
@@ -88,9 +88,9 @@ pub fn run(args: BenchArgs) -> Result<(), CliError> {
         "end2end µs",
         "io-only µs",
         "ratio"
-    );
+    )?;
     for r in &results {
-        println!(
+        say!(
             "{:<36} {:>9.1} {:>8.1} {:>9.1} {:>8.1} {:>11.1} {:>10.1} {:>7.1}",
             r.name,
             r.fit_us,
@@ -100,10 +100,10 @@ pub fn run(args: BenchArgs) -> Result<(), CliError> {
             r.end_to_end_us,
             r.io_baseline_us,
             r.end_to_end_us / r.io_baseline_us
-        );
+        )?;
     }
     if let Some(kib) = peak {
-        println!("peak memory (whole run): {:.1} MiB", kib as f64 / 1024.0);
+        say!("peak memory (whole run): {:.1} MiB", kib as f64 / 1024.0)?;
     }
     Ok(())
 }

@@ -116,10 +116,10 @@ pub fn run(args: DetectArgs) -> Result<(), CliError> {
         height: frame.height,
         candidates: &candidates,
     };
-    println!(
+    say!(
         "{}",
         serde_json::to_string_pretty(&out).map_err(|e| CliError::Other(e.to_string()))?
-    );
+    )?;
     if let Some(overlay) = &args.overlay {
         let mut image = RgbImage {
             width: frame.width,
@@ -322,10 +322,10 @@ fn bench(args: &DetectArgs, glove: &Glove, config: &DetectorConfig) -> Result<()
         jpeg_decode_ms: per_frame_ms(jpeg_time, sample.len()),
         render_ms: per_frame_ms(render_time, n),
     };
-    println!(
+    say!(
         "{}",
         serde_json::to_string_pretty(&report).map_err(|e| CliError::Other(e.to_string()))?
-    );
+    )?;
     Ok(())
 }
 

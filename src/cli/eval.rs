@@ -70,18 +70,18 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
             one.add(d, truth);
         }
         if args.sequences.len() > 1 && !args.json {
-            println!("{}: {}", path.display(), summary(&one.report()));
+            say!("{}: {}", path.display(), summary(&one.report()))?;
         }
         total.merge(&one);
     }
     let report = total.report();
     if args.json {
-        println!(
+        say!(
             "{}",
             serde_json::to_string_pretty(&report).map_err(|e| CliError::Other(e.to_string()))?
-        );
+        )?;
     } else {
-        println!("{}", summary(&report));
+        say!("{}", summary(&report))?;
     }
     Ok(())
 }

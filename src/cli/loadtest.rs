@@ -209,9 +209,9 @@ pub fn run(args: LoadtestArgs) -> Result<(), CliError> {
             "sent": total.sent, "descriptors": total.latencies.len(), "fps": fps,
             "p50_ms": p50, "p99_ms": p99, "max_ms": max, "dropped": total.dropped, "errors": total.errors,
         });
-        println!("{summary}");
+        say!("{summary}")?;
     } else {
-        println!(
+        say!(
             "{} sessions x {} Hz for {} s: sent {}, {} descriptors ({fps:.1} fps), round trip p50 {p50:.2} ms, p99 {p99:.2} ms, max {max:.2} ms; dropped {}, errors {}",
             args.sessions,
             args.rate,
@@ -220,7 +220,7 @@ pub fn run(args: LoadtestArgs) -> Result<(), CliError> {
             total.latencies.len(),
             total.dropped,
             total.errors
-        );
+        )?;
     }
     Ok(())
 }

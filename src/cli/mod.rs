@@ -4,6 +4,14 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+/// `println!` for a command's report that returns an error instead of
+/// panicking when stdout is gone (`glovetrack eval … | head`).
+macro_rules! say {
+    ($($arg:tt)*) => {
+        $crate::cli::print_line(format_args!($($arg)*))
+    };
+}
+
 mod bench;
 mod calibrate;
 mod detect;
@@ -65,6 +73,13 @@ impl From<crate::io::ReadError> for CliError {
             _ => CliError::Input(e.to_string()),
         }
     }
+}
+
+/// Writes one line to stdout (see `say!`).
+fn print_line(line: std::fmt::Arguments) -> Result<(), CliError> {
+    use std::io::Write;
+    writeln!(std::io::stdout().lock(), "{line}")?;
+    Ok(())
 }
 
 /// Parses the command line, runs it and maps failures to exit codes.
