@@ -185,6 +185,39 @@ fn every_kind_of_bad_sequence_gets_a_one_line_error_naming_frame_and_field() {
         |_| "{\"camera\": ".into(),
         &["line 1"],
     );
+    // Arrays where objects belong (serde would take them as the fields in order).
+    rejects(
+        d,
+        &good,
+        "sequence-as-array",
+        |s| {
+            let o = s.as_object().unwrap();
+            serde_json::json!([o["camera"], o["hand"], o["glove"], o["frames"]]).to_string()
+        },
+        &["sequence", "expected a JSON object"],
+    );
+    rejects(
+        d,
+        &good,
+        "frame-as-array",
+        |s| {
+            let frame = &mut s["frames"][2];
+            *frame = serde_json::json!([frame["t"], frame["markers"]]);
+            String::new()
+        },
+        &["frame 2", "frames[2]", "expected a JSON object"],
+    );
+    rejects(
+        d,
+        &good,
+        "marker-as-array",
+        |s| {
+            let marker = &mut s["frames"][1]["markers"][0];
+            *marker = serde_json::json!([marker["joint"], marker["x"], marker["y"]]);
+            String::new()
+        },
+        &["frame 1", "markers[0]", "expected a JSON object"],
+    );
     rejects(
         d,
         &good,

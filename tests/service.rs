@@ -466,11 +466,13 @@ async fn bad_session_settings_get_problem_documents() {
     for body in [
         json!({"camera": Camera::vga(), "hand": []}),
         json!({"camera": [640.0, 480.0, 500.0, 500.0, 320.0, 240.0]}),
+        json!([Camera::vga()]),
+        json!({"camera": Camera::vga(), "glove": []}),
     ] {
         assert_problem(
             post(body.to_string(), "application/json").await.unwrap(),
             422,
-            "expected a map",
+            "expected a JSON object",
         )
         .await;
     }
@@ -535,6 +537,20 @@ async fn bad_frames_get_problem_documents_and_the_session_goes_on() {
         app.post_frame(&id, &json!({"t": 0.0})).await,
         422,
         "markers",
+    )
+    .await;
+    // Arrays where objects belong (serde would take them as the fields in order).
+    assert_problem(
+        app.post_frame(&id, &json!([0.0, []])).await,
+        422,
+        "expected a JSON object",
+    )
+    .await;
+    assert_problem(
+        app.post_frame(&id, &json!({"t": 0.0, "markers": [["wrist", 1.0, 3.0]]}))
+            .await,
+        422,
+        "markers[0]: invalid type: sequence, expected a JSON object",
     )
     .await;
     assert_eq!(app.post_frame(&id, &frame(1.0)).await.status(), 200);

@@ -10,6 +10,7 @@ pub mod model;
 pub use camera::Camera;
 pub use model::{Finger, HandGeometry, Handedness, Joint, Pose};
 pub mod descriptor;
+pub mod json;
 pub mod sequence;
 
 pub use descriptor::{Descriptor, Params, Quality, Status};

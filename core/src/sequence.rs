@@ -9,6 +9,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::camera::{Camera, CameraError};
 use crate::descriptor::Params;
+pub use crate::json::from_object;
+use crate::json::{MapOnly, objects, optional_objects};
 use crate::model::{Finger, GeometryError, HandGeometry, Handedness, Joint, NUM_JOINTS};
 
 /// How far outside the image a marker may lie, in image sizes, before it is
@@ -24,19 +26,8 @@ pub struct Sequence {
     pub hand: HandSpec,
     #[serde(default)]
     pub glove: GloveSpec,
+    #[serde(deserialize_with = "objects")]
     pub frames: Vec<Frame>,
-}
-
-/// Deserializes a struct from a JSON object only. Serde's derived
-/// `Deserialize` also takes a struct from an array of its fields in order,
-/// so `"hand": []` would pass as the default hand.
-pub fn from_object<'de, D, T>(deserializer: D) -> Result<T, D::Error>
-where
-    D: serde::Deserializer<'de>,
-    T: serde::de::DeserializeOwned,
-{
-    let map = serde_json::Map::<String, serde_json::Value>::deserialize(deserializer)?;
-    T::deserialize(serde_json::Value::Object(map)).map_err(serde::de::Error::custom)
 }
 
 /// The user's hand: the default adult hand unless one of `hand_length`,
@@ -101,7 +92,11 @@ pub enum GloveName {
 pub struct Frame {
     /// Timestamp, seconds.
     pub t: f64,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(
+        default,
+        deserialize_with = "optional_objects",
+        skip_serializing_if = "Option::is_none"
+    )]
     pub markers: Option<Vec<Marker>>,
     /// Path of a PNG or JPEG, relative to the sequence file.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -353,11 +348,14 @@ impl Sequence {
 pub fn parse_json<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, InputError> {
     // Tracking the path costs about a third of the parse, so it is paid only
     // to explain a failure.
-    if let Ok(value) = serde_json::from_str(text) {
+    let mut de = serde_json::Deserializer::from_str(text);
+    if let Ok(value) = T::deserialize(MapOnly(&mut de))
+        && de.end().is_ok()
+    {
         return Ok(value);
     }
-    let de = &mut serde_json::Deserializer::from_str(text);
-    serde_path_to_error::deserialize(de).map_err(|e| {
+    let mut de = serde_json::Deserializer::from_str(text);
+    let value = serde_path_to_error::deserialize(MapOnly(&mut de)).map_err(|e| {
         let path = e.path().to_string();
         let inner = e.into_inner();
         let frame = frame_of_path(&path);
@@ -366,7 +364,10 @@ pub fn parse_json<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, Input
             p => p.to_string(),
         };
         InputError::new(frame, field, inner.to_string())
-    })
+    })?;
+    de.end()
+        .map_err(|e| InputError::new(None, "sequence", e.to_string()))?;
+    Ok(value)
 }
 
 fn frame_of_path(path: &str) -> Option<usize> {

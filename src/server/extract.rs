@@ -5,6 +5,7 @@
 use axum::body::Bytes;
 use axum::extract::{FromRequest, Request};
 use axum::http::{HeaderMap, header};
+use glovetrack_core::json::MapOnly;
 use serde::de::DeserializeOwned;
 
 use super::error::ApiError;
@@ -75,7 +76,7 @@ fn is_timeout(error: &(dyn std::error::Error + 'static)) -> bool {
 /// The detail names the path of the offending field.
 pub fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
     let mut de = serde_json::Deserializer::from_slice(bytes);
-    let value = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+    let value = serde_path_to_error::deserialize(MapOnly(&mut de)).map_err(|e| {
         let path = e.path().to_string();
         let inner = e.into_inner();
         let detail = match path.as_str() {

@@ -252,13 +252,14 @@ impl Glove {
             GloveSpec::Named(GloveName::Unique) => Ok(Glove::unique()),
             GloveSpec::Named(GloveName::Simple) => Ok(Glove::simple()),
             GloveSpec::Inline(value) => {
-                let glove: Glove = serde_path_to_error::deserialize(value).map_err(|e| {
-                    InputError::new(
-                        None,
-                        format!("glove.{}", e.path()),
-                        e.into_inner().to_string(),
-                    )
-                })?;
+                let glove: Glove = serde_path_to_error::deserialize(crate::json::MapOnly(value))
+                    .map_err(|e| {
+                        let field = match e.path().to_string().as_str() {
+                            "." => "glove".to_string(),
+                            path => format!("glove.{path}"),
+                        };
+                        InputError::new(None, field, e.into_inner().to_string())
+                    })?;
                 glove
                     .validate()
                     .map_err(|e| InputError::new(None, "glove", e.to_string()))?;
