@@ -9,8 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::camera::{Camera, CameraError};
 use crate::descriptor::Params;
-pub use crate::json::from_object;
-use crate::json::{MapOnly, objects, optional_objects};
+use crate::json::{MapOnly, from_object, objects, optional_objects};
 use crate::model::{Finger, GeometryError, HandGeometry, Handedness, Joint, NUM_JOINTS};
 
 /// How far outside the image a marker may lie, in image sizes, before it is

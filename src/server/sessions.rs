@@ -8,7 +8,8 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use base64::Engine;
-use glovetrack_core::sequence::{GloveSpec, HandSpec, from_object};
+use glovetrack_core::json::from_object;
+use glovetrack_core::sequence::{GloveSpec, HandSpec};
 use glovetrack_core::{Camera, Descriptor, Frame, Observation, Tracker, TrackerConfig};
 use serde::{Deserialize, Serialize};
 
