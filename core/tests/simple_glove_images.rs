@@ -4,6 +4,7 @@
 
 use glovetrack_core::detect::evaluate::{DetectionScore, score_frame};
 use glovetrack_core::detect::{Detector, DetectorConfig, Glove};
+use glovetrack_core::fit::RobustLoss;
 use glovetrack_core::render::{RenderConfig, Renderer, random_scene};
 use glovetrack_core::sequence::GloveName;
 use glovetrack_core::synth::{self, SynthConfig};
@@ -113,6 +114,26 @@ fn a_finger_reappearing_far_from_its_curl_does_not_throw_the_hand_along_the_view
     // stayed up to 8 cm off: 20.7 mm over the 60 frames. With them: 5.7 mm.
     let r = track_as_synth_renders(1240, Smoothing::Steadied, |_| {});
     assert!(r.mpjpe_mm < 10.0, "{r:?}");
+}
+
+#[test]
+fn under_a_tight_marker_loss_fits_without_the_palm_keep_a_wide_one_and_follow_a_receding_hand() {
+    // Seed 1240 again: from frame 43 the hand recedes 5–7 mm a frame seen
+    // only by finger markers. At Cauchy 2 σ throughout the fit gave up the
+    // markers that say so and ended 10 cm too near: 18.6 mm over the 60
+    // frames; with 4 σ kept for such fits, 6.1 mm.
+    let track = |unanchored_loss| {
+        track_as_synth_renders(1240, Smoothing::Steadied, |t| {
+            t.fit.robust_loss = RobustLoss::Cauchy { scale: 2.0 };
+            t.correspondence.unanchored_loss = unanchored_loss;
+        })
+    };
+    let (kept, tight) = (track(Some(RobustLoss::Cauchy { scale: 4.0 })), track(None));
+    assert!(kept.mpjpe_mm < 10.0, "{kept:?}");
+    assert!(
+        kept.mpjpe_mm < 0.6 * tight.mpjpe_mm,
+        "{kept:?} vs {tight:?}"
+    );
 }
 
 #[test]

@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::fit::FitConfig;
+use crate::fit::{FitConfig, RobustLoss};
 
 /// Tuning of the whole tracker.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -343,6 +343,18 @@ pub struct CorrespondenceConfig {
     /// 16 at 1280×720) 0.1 was better than 1 on 12 and 13 of them (median
     /// −0.1 and −0.2 mm); 0.05 and 0.2 did about as well.
     pub mostly_hidden_ring_weight: f64,
+    /// Markers that name only their finger: the loss on marker residuals
+    /// of a fit whose assignment places fewer than three palm points
+    /// (wrist, thumb CMC, MCPs), instead of [`FitConfig::robust_loss`];
+    /// `None` (the default) keeps the fit's own. Such a fit has no marker
+    /// to spare: under a tight loss its depth can give up the finger
+    /// markers that say the hand recedes and explain the rest at a wrong
+    /// depth. With `fit.robust_loss` at Cauchy 2 σ, the render whose hand
+    /// recedes seen by finger markers only (seed 1240) went 5.6 → 18.6 mm,
+    /// 10 cm nearer than the truth by its last frame; with this at 4 σ,
+    /// 6.1 mm, and the simple glove's tuning renders 8.61 / 8.67 / 8.26 →
+    /// 8.41 / 8.45 / 8.41 mm (seeds 1101–1164 / 1201–1264 / 1301–1364).
+    pub unanchored_loss: Option<RobustLoss>,
 }
 
 impl Default for CorrespondenceConfig {
@@ -358,6 +370,7 @@ impl Default for CorrespondenceConfig {
             leave_out_spurious: false,
             image_wrist_weight: 0.3,
             mostly_hidden_ring_weight: 0.1,
+            unanchored_loss: None,
         }
     }
 }

@@ -471,7 +471,19 @@ impl Tracker {
         self.marker_model.see_occluders(&self.hand, &kin);
     }
 
+    /// Sets the fit's loss on marker residuals for a fit to `targets`:
+    /// [`CorrespondenceConfig::unanchored_loss`], when set, for
+    /// finger-labelled markers that place no palm; the fit's own otherwise.
+    pub(super) fn choose_loss(&mut self, targets: &Targets) {
+        let unanchored =
+            self.config.correspondence.unanchored_loss.filter(|_| {
+                self.has_finger_candidates() && !correspondence::palm_anchored(targets)
+            });
+        self.scratch.fit_config.robust_loss = unanchored.unwrap_or(self.config.fit.robust_loss);
+    }
+
     fn fit(&mut self, targets: &Targets, prior: Option<&Prior>, start: &Pose) -> FitResult {
+        self.choose_loss(targets);
         let problem = Problem {
             hand: &self.hand,
             markers: &self.marker_model,
@@ -559,6 +571,7 @@ impl Tracker {
         }
         let mut targets = self.choose(None);
         let mut iterations = 0;
+        self.choose_loss(&targets);
         let Tracker {
             scratch,
             hand,
@@ -938,6 +951,7 @@ impl Tracker {
         if !from_scratch {
             return;
         }
+        self.choose_loss(&outcome.targets);
         let Tracker {
             scratch,
             hand,
@@ -1018,6 +1032,7 @@ impl Tracker {
             self.motion = None;
             return;
         }
+        self.choose_loss(&outcome.targets);
         match (&mut self.motion, outcome.predicted) {
             (Some(m), Some(predicted)) if !outcome.restarted => {
                 // Each parameter's gain: the share of its prior information
