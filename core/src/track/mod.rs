@@ -280,10 +280,11 @@ impl Tracker {
     /// weak prior ([`AngleSmoothingConfig::unmeasured_sigma`]) stands for
     /// the angles they leave free, which would leave the system singular.
     fn angle_variance(&mut self, outcome: &Outcome) -> Option<[f64; NUM_ANGLES]> {
-        let c = &self.config.angles;
-        if !c.enabled {
+        if !self.config.angles.enabled {
             return None;
         }
+        self.choose_loss(&outcome.targets);
+        let c = &self.config.angles;
         let weak = Prior {
             pose: outcome.fit.pose,
             sigma: [c.unmeasured_sigma; NUM_PARAMS],
