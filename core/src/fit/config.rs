@@ -101,19 +101,12 @@ impl Default for Stabilisers {
 pub struct FitConfig {
     /// Marker position noise, pixels (one standard deviation).
     pub marker_sigma_px: f64,
-    /// Loss on marker residuals. At 2 σ instead of 4 (Cauchy), with
-    /// [`crate::track::CorrespondenceConfig::unanchored_loss`] at 4, the
-    /// simple glove's tuning renders (640×480, 60 frames, seeds 1101–1164 /
-    /// 1201–1264 / 1301–1364) went 9.02 / 8.89 / 9.05 → 8.41 / 8.45 / 8.41
-    /// mm, exact occluded simple-glove lists (1101–1164) 6.34 → 6.24: one
-    /// rendered ring in ten lies 4–7 px from the marker model's centroid
-    /// at the true pose, and the tighter loss lets those pull less. It
-    /// stays at 4 σ because the rest did not follow: held-out renders
-    /// 7.54 / 15.40 / 11.07 → 6.01 / 15.21 / 22.69 mm (seeds 921–924 /
-    /// 931–934 / 941–944, one sequence running away along the view ray),
-    /// their marker lists 5.48 / 8.03 / 4.80 → 6.77 / 5.01 / 5.43 mm, and
-    /// noisy simple-glove lists with spurious and dropped markers (1.5 px,
-    /// seeds 1101–1116) 31.30 → 38.13 mm (26.98 at 2 σ throughout).
+    /// Loss on marker residuals. At Cauchy 2 σ instead of 4 the simple
+    /// glove's tuning renders (640×480, 60 frames, seeds 1101–1164 /
+    /// 1201–1264 / 1301–1364) gave 8.09 / 8.12 / 8.00 mm against 8.18 /
+    /// 8.02 / 7.88 (9.02 / 8.89 / 9.05 → 8.61 / 8.67 / 8.26 before the
+    /// palm's discs weighed more, with one held-out render then running
+    /// away along the view ray).
     pub robust_loss: RobustLoss,
     /// Weight of a range-limit violation, per radian outside the range.
     pub limit_weight: f64,

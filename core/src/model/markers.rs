@@ -477,6 +477,12 @@ impl MarkerModel {
         }
     }
 
+    /// Whether point `j`'s marker is a disc on the back of the palm (the
+    /// MCPs and the thumb's CMC), fixed to the rigid palm.
+    pub fn is_disc(&self, j: usize) -> bool {
+        matches!(self.offsets[j], Offset::Hand { .. })
+    }
+
     /// Whether point `j` has a finger ring that [`MarkerModel::see_occluders`]
     /// found mostly hidden: too little of it in view for its centroid to be
     /// placed, which then lies off the whole ring's by up to its radius.

@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::fit::{FitConfig, RobustLoss};
+use crate::fit::FitConfig;
 
 /// Tuning of the whole tracker.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -335,6 +335,20 @@ pub struct CorrespondenceConfig {
     /// Tuning renders (seeds 911–918 and 911–914 at 1280×720): 1 gives
     /// 10.2 and 9.9 mm, 0.3 gives 9.9 and 9.6 mm, 0.1 gives 10.7 and 9.6 mm.
     pub image_wrist_weight: f64,
+    /// Weight, times its score, of a disc on the back of the palm (MCPs and
+    /// the thumb's CMC) found in an image. A disc's centroid strays 0.1 px
+    /// where a ring's strays 0.5 px and more when bent or cut (90th
+    /// percentile 4–7 px for PIP rings at the true pose), so the discs, not
+    /// the finger markers, should say where the palm is. The weight scales
+    /// the squared residual inside the robust loss: 20 treats a disc as a
+    /// 0.22 px measurement that gives way past a pixel. Simple-glove tuning
+    /// renders (640×480, 60 frames, seeds 1101–1164 / 1201–1264 /
+    /// 1301–1364): 1 gives 9.02 / 8.89 / 9.05 mm, 6 gives 8.34 / 8.21 /
+    /// 8.14, 10 gives 8.18 / 8.22 / 8.27, 20 gives 8.18 / 8.02 / 7.88, 30
+    /// gives 8.19 / 7.99 / 7.92; unique glove (seeds 1101–1124) 7.58 → 6.90
+    /// mm at 20. All markers at 4 or 20 instead (the same fit, more sure
+    /// of itself) gives 8.98 / 8.79 and 8.89 / 8.81.
+    pub image_disc_weight: f64,
     /// Weight, times its score, of a ring the prediction shows mostly
     /// hidden ([`crate::model::MarkerModel::ring_mostly_hidden`]). At the
     /// true pose of 1280×720 renders (seeds 911–912) such rings' centroids
@@ -343,18 +357,6 @@ pub struct CorrespondenceConfig {
     /// 16 at 1280×720) 0.1 was better than 1 on 12 and 13 of them (median
     /// −0.1 and −0.2 mm); 0.05 and 0.2 did about as well.
     pub mostly_hidden_ring_weight: f64,
-    /// Markers that name only their finger: the loss on marker residuals
-    /// of a fit whose assignment places fewer than three palm points
-    /// (wrist, thumb CMC, MCPs), instead of [`FitConfig::robust_loss`];
-    /// `None` (the default) keeps the fit's own. Such a fit has no marker
-    /// to spare: under a tight loss its depth can give up the finger
-    /// markers that say the hand recedes and explain the rest at a wrong
-    /// depth. With `fit.robust_loss` at Cauchy 2 σ, the render whose hand
-    /// recedes seen by finger markers only (seed 1240) went 5.6 → 18.6 mm,
-    /// 10 cm nearer than the truth by its last frame; with this at 4 σ,
-    /// 6.1 mm, and the simple glove's tuning renders 8.61 / 8.67 / 8.26 →
-    /// 8.41 / 8.45 / 8.41 mm (seeds 1101–1164 / 1201–1264 / 1301–1364).
-    pub unanchored_loss: Option<RobustLoss>,
 }
 
 impl Default for CorrespondenceConfig {
@@ -369,8 +371,8 @@ impl Default for CorrespondenceConfig {
             skipped_point_cost: 0.0,
             leave_out_spurious: false,
             image_wrist_weight: 0.3,
+            image_disc_weight: 20.0,
             mostly_hidden_ring_weight: 0.1,
-            unanchored_loss: None,
         }
     }
 }

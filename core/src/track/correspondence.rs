@@ -584,7 +584,6 @@ impl Tracker {
         start: &Pose,
         active: &ActiveSet,
     ) -> FitResult {
-        self.choose_loss(targets);
         let problem = Problem {
             hand: &self.hand,
             camera: &self.camera,
@@ -644,7 +643,6 @@ impl Tracker {
         let kept = self.scratch.finger_choices;
         self.assign_by_reach();
         let mut targets = self.choose(None);
-        self.choose_loss(&targets);
         let Tracker {
             scratch,
             hand,

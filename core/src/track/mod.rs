@@ -280,11 +280,10 @@ impl Tracker {
     /// weak prior ([`AngleSmoothingConfig::unmeasured_sigma`]) stands for
     /// the angles they leave free, which would leave the system singular.
     fn angle_variance(&mut self, outcome: &Outcome) -> Option<[f64; NUM_ANGLES]> {
-        if !self.config.angles.enabled {
+        let c = &self.config.angles;
+        if !c.enabled {
             return None;
         }
-        self.choose_loss(&outcome.targets);
-        let c = &self.config.angles;
         let weak = Prior {
             pose: outcome.fit.pose,
             sigma: [c.unmeasured_sigma; NUM_PARAMS],
@@ -345,12 +344,7 @@ impl Tracker {
             let j = joint.index();
             let list = &mut s.candidates[j];
             let n = s.counts[j];
-            let weight = if joint == Joint::Wrist && !self.marker_model.is_on_joints() {
-                o.score * self.config.correspondence.image_wrist_weight
-            } else {
-                o.score
-            };
-            let entry = (Vector2::new(o.u, o.v), weight);
+            let entry = (Vector2::new(o.u, o.v), o.score);
             if n < MAX_CANDIDATES {
                 list[n] = entry;
                 s.counts[j] += 1;
@@ -398,13 +392,23 @@ impl Tracker {
         targets
     }
 
-    /// How much a candidate of point `j` scored `score` weighs in the fit.
+    /// How much a candidate of point `j` scored `score` weighs in the fit:
+    /// in images, by how far its kind of marker's centroid strays.
     fn target_weight(&self, j: usize, score: f64) -> f64 {
-        if self.marker_model.ring_mostly_hidden(j) {
-            score * self.config.correspondence.mostly_hidden_ring_weight
+        let c = &self.config.correspondence;
+        let model = &self.marker_model;
+        let kind = if model.is_on_joints() {
+            1.0
+        } else if j == Joint::Wrist.index() {
+            c.image_wrist_weight
+        } else if model.is_disc(j) {
+            c.image_disc_weight
+        } else if model.ring_mostly_hidden(j) {
+            c.mostly_hidden_ring_weight
         } else {
-            score
-        }
+            1.0
+        };
+        score * kind
     }
 
     /// Points whose nearest candidate does not clearly beat the next one.
@@ -472,19 +476,7 @@ impl Tracker {
         self.marker_model.see_occluders(&self.hand, &kin);
     }
 
-    /// Sets the fit's loss on marker residuals for a fit to `targets`:
-    /// [`CorrespondenceConfig::unanchored_loss`], when set, for
-    /// finger-labelled markers that place no palm; the fit's own otherwise.
-    pub(super) fn choose_loss(&mut self, targets: &Targets) {
-        let unanchored =
-            self.config.correspondence.unanchored_loss.filter(|_| {
-                self.has_finger_candidates() && !correspondence::palm_anchored(targets)
-            });
-        self.scratch.fit_config.robust_loss = unanchored.unwrap_or(self.config.fit.robust_loss);
-    }
-
     fn fit(&mut self, targets: &Targets, prior: Option<&Prior>, start: &Pose) -> FitResult {
-        self.choose_loss(targets);
         let problem = Problem {
             hand: &self.hand,
             markers: &self.marker_model,
@@ -572,7 +564,6 @@ impl Tracker {
         }
         let mut targets = self.choose(None);
         let mut iterations = 0;
-        self.choose_loss(&targets);
         let Tracker {
             scratch,
             hand,
@@ -952,7 +943,6 @@ impl Tracker {
         if !from_scratch {
             return;
         }
-        self.choose_loss(&outcome.targets);
         let Tracker {
             scratch,
             hand,
@@ -1033,7 +1023,6 @@ impl Tracker {
             self.motion = None;
             return;
         }
-        self.choose_loss(&outcome.targets);
         match (&mut self.motion, outcome.predicted) {
             (Some(m), Some(predicted)) if !outcome.restarted => {
                 // Each parameter's gain: the share of its prior information

@@ -111,8 +111,6 @@ impl Tracker {
         // factors cannot say, where a marker really sits), not sensor noise:
         // weighed as noise, it would set the keyframes' good points aside.
         let mut fit_config = self.scratch.fit_config.clone();
-        // Keyframes show the whole hand: the fit's own loss, whatever the last frame's.
-        fit_config.robust_loss = self.config.fit.robust_loss;
         fit_config.marker_sigma_px = fit_config.marker_sigma_px.max(config.min_sigma_px);
         // Likeness between fingers and the hidden curl are priors on poses
         // that shapes could satisfy: left in, they would teach the bones

@@ -576,40 +576,44 @@ fn a_hand_seen_by_too_few_markers_does_not_run_on_at_its_last_speed() {
     );
 }
 
-#[test]
-fn a_wrist_band_pulled_by_the_light_moves_the_hand_less_than_its_rings_would() {
-    // Surface markers at their true places, the band's centroid 3 px off
-    // across the forearm (toward the light), over a short path.
+/// MPJPE over a short path of surface markers at their true places, each
+/// moved `shift(j)` px along u, tracked under `config`.
+fn error_with_markers_shifted(config: TrackerConfig, shift: impl Fn(usize) -> f64) -> f64 {
     let (camera, hand) = (Camera::vga(), HandGeometry::default());
     let model = crate::detect::Glove::unique().marker_model(&hand, true);
+    let mut tracker = Tracker::new(camera.clone(), hand.clone(), config);
+    tracker.set_marker_model(model.clone());
+    let mut total = 0.0;
+    for i in 0..30 {
+        let pose = path(i, 30.0);
+        let mut kin = Kinematics::default();
+        kin.update(&hand, &pose);
+        model.place(&mut kin);
+        let observations: Vec<Observation> = (0..NUM_JOINTS)
+            .map(|j| {
+                let uv = camera.project(&kin.markers[j]);
+                Observation {
+                    label: Label::Joint(Joint::ALL[j]),
+                    u: uv.x + shift(j),
+                    v: uv.y,
+                    score: 1.0,
+                    area: 0.0,
+                }
+            })
+            .collect();
+        let d = tracker.track(i as f64 / 30.0, &observations);
+        total += mpjpe(&d, &hand, &pose);
+    }
+    total / 30.0
+}
+
+#[test]
+fn a_wrist_band_pulled_by_the_light_moves_the_hand_less_than_its_rings_would() {
+    // The band's centroid 3 px off across the forearm (toward the light).
     let error = |image_wrist_weight: f64| {
         let mut config = TrackerConfig::default();
         config.correspondence.image_wrist_weight = image_wrist_weight;
-        let mut tracker = Tracker::new(camera.clone(), hand.clone(), config);
-        tracker.set_marker_model(model.clone());
-        let mut total = 0.0;
-        for i in 0..30 {
-            let pose = path(i, 30.0);
-            let mut kin = Kinematics::default();
-            kin.update(&hand, &pose);
-            model.place(&mut kin);
-            let observations: Vec<Observation> = (0..NUM_JOINTS)
-                .map(|j| {
-                    let uv = camera.project(&kin.markers[j]);
-                    let shift = if j == 0 { 3.0 } else { 0.0 };
-                    Observation {
-                        label: Label::Joint(Joint::ALL[j]),
-                        u: uv.x + shift,
-                        v: uv.y,
-                        score: 1.0,
-                        area: 0.0,
-                    }
-                })
-                .collect();
-            let d = tracker.track(i as f64 / 30.0, &observations);
-            total += mpjpe(&d, &hand, &pose);
-        }
-        total / 30.0
+        error_with_markers_shifted(config, |j| if j == 0 { 3.0 } else { 0.0 })
     };
     let (full, weighed) = (
         error(1.0),
@@ -621,6 +625,28 @@ fn a_wrist_band_pulled_by_the_light_moves_the_hand_less_than_its_rings_would() {
         "{:.2} mm weighed, {:.2} mm at full weight",
         1e3 * weighed,
         1e3 * full
+    );
+}
+
+#[test]
+fn rings_that_stray_from_their_paint_move_the_palm_less_when_its_discs_weigh_more() {
+    // Every PIP, DIP and thumb MCP/IP ring 3 px off, as bent rings' are.
+    let ring = |j: usize| matches!(Joint::ALL[j].segment(), Some(1 | 2));
+    let error = |image_disc_weight: f64| {
+        let mut config = TrackerConfig::default();
+        config.correspondence.image_disc_weight = image_disc_weight;
+        error_with_markers_shifted(config, |j| if ring(j) { 3.0 } else { 0.0 })
+    };
+    let (even, weighed) = (
+        error(1.0),
+        error(TrackerConfig::default().correspondence.image_disc_weight),
+    );
+    // Measured: 5.16 mm weighed, 10.14 mm weighed as rings.
+    assert!(
+        weighed < 0.8 * even,
+        "{:.2} mm with the discs weighed, {:.2} mm weighed as rings",
+        1e3 * weighed,
+        1e3 * even
     );
 }
 
@@ -765,9 +791,11 @@ fn a_ring_the_prediction_shows_mostly_hidden_weighs_less_in_the_fit() {
         for j in 0..NUM_JOINTS {
             let hidden = tracker.marker_model.ring_mostly_hidden(j);
             flagged += usize::from(hidden);
-            // An image's wrist band counts for less on its own account.
+            // An image's wrist band and palm discs weigh by their own account.
             let score = if j == 0 {
                 0.8 * c.image_wrist_weight
+            } else if tracker.marker_model.is_disc(j) {
+                0.8 * c.image_disc_weight
             } else {
                 0.8
             };
