@@ -607,17 +607,26 @@ fn error_with_markers_shifted(config: TrackerConfig, shift: impl Fn(usize) -> f6
     total / 30.0
 }
 
+/// [`error_with_markers_shifted`] with the `weight` a tracker setting names
+/// at 1 and at its default: (at 1, at the default).
+fn errors_at_weight_one_and_default(
+    weight: fn(&mut TrackerConfig) -> &mut f64,
+    shift: impl Fn(usize) -> f64 + Copy,
+) -> (f64, f64) {
+    let error = |value: f64| {
+        let mut config = TrackerConfig::default();
+        *weight(&mut config) = value;
+        error_with_markers_shifted(config, shift)
+    };
+    (error(1.0), error(*weight(&mut TrackerConfig::default())))
+}
+
 #[test]
 fn a_wrist_band_pulled_by_the_light_moves_the_hand_less_than_its_rings_would() {
     // The band's centroid 3 px off across the forearm (toward the light).
-    let error = |image_wrist_weight: f64| {
-        let mut config = TrackerConfig::default();
-        config.correspondence.image_wrist_weight = image_wrist_weight;
-        error_with_markers_shifted(config, |j| if j == 0 { 3.0 } else { 0.0 })
-    };
-    let (full, weighed) = (
-        error(1.0),
-        error(TrackerConfig::default().correspondence.image_wrist_weight),
+    let (full, weighed) = errors_at_weight_one_and_default(
+        |c| &mut c.correspondence.image_wrist_weight,
+        |j| if j == 0 { 3.0 } else { 0.0 },
     );
     // Measured: 1.16 mm weighed, 1.91 mm at full weight.
     assert!(
@@ -632,14 +641,9 @@ fn a_wrist_band_pulled_by_the_light_moves_the_hand_less_than_its_rings_would() {
 fn rings_that_stray_from_their_paint_move_the_palm_less_when_its_discs_weigh_more() {
     // Every PIP, DIP and thumb MCP/IP ring 3 px off, as bent rings' are.
     let ring = |j: usize| matches!(Joint::ALL[j].segment(), Some(1 | 2));
-    let error = |image_disc_weight: f64| {
-        let mut config = TrackerConfig::default();
-        config.correspondence.image_disc_weight = image_disc_weight;
-        error_with_markers_shifted(config, |j| if ring(j) { 3.0 } else { 0.0 })
-    };
-    let (even, weighed) = (
-        error(1.0),
-        error(TrackerConfig::default().correspondence.image_disc_weight),
+    let (even, weighed) = errors_at_weight_one_and_default(
+        |c| &mut c.correspondence.image_disc_weight,
+        |j| if ring(j) { 3.0 } else { 0.0 },
     );
     // Measured: 5.16 mm weighed, 10.14 mm weighed as rings.
     assert!(
