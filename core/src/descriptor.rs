@@ -90,25 +90,52 @@ impl<'de> Deserialize<'de> for Params {
             rest: BTreeMap<String, serde_json::Value>,
         }
         let r = Repr::deserialize(d)?;
-        let mut angles = [f64::NAN; NUM_ANGLES];
-        for (name, value) in &r.rest {
-            if let Some(i) = angle_index(name) {
-                angles[i] = value
-                    .as_f64()
-                    .ok_or_else(|| serde::de::Error::custom(format!("{name} must be a number")))?;
-            }
-        }
-        if let Some(i) = angles.iter().position(|a| a.is_nan()) {
-            return Err(serde::de::Error::custom(format!(
-                "missing angle {}",
-                ANGLE_NAMES[i]
-            )));
-        }
         Ok(Params {
             position: r.position,
             orientation: r.orientation,
-            angles,
+            angles: named_angles(&r.rest)?,
         })
+    }
+}
+
+/// The 20 angles named in `entries` (other keys are ignored); each must be
+/// there and a number.
+fn named_angles<E: serde::de::Error>(
+    entries: &BTreeMap<String, serde_json::Value>,
+) -> Result<[f64; NUM_ANGLES], E> {
+    let mut angles = [f64::NAN; NUM_ANGLES];
+    for (name, value) in entries {
+        if let Some(i) = angle_index(name) {
+            angles[i] = value
+                .as_f64()
+                .ok_or_else(|| E::custom(format!("{name} must be a number")))?;
+        }
+    }
+    match angles.iter().position(|a| a.is_nan()) {
+        Some(i) => Err(E::custom(format!("missing angle {}", ANGLE_NAMES[i]))),
+        None => Ok(angles),
+    }
+}
+
+/// One number per joint angle, serialised as an object keyed by the angle
+/// names (as in [`Params`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PerAngle(pub [f64; NUM_ANGLES]);
+
+impl Serialize for PerAngle {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let mut m = s.serialize_map(Some(NUM_ANGLES))?;
+        for (name, value) in ANGLE_NAMES.iter().zip(self.0.iter()) {
+            m.serialize_entry(name, value)?;
+        }
+        m.end()
+    }
+}
+
+impl<'de> Deserialize<'de> for PerAngle {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let entries = BTreeMap::<String, serde_json::Value>::deserialize(d)?;
+        named_angles(&entries).map(PerAngle)
     }
 }
 
@@ -129,11 +156,13 @@ pub struct Quality {
     pub confidence: [f64; NUM_JOINTS],
     /// Extra fits run on this frame (multi-start refits and tentative fits).
     pub refits: u32,
-    /// Each joint angle's variance (rad²) as this frame's markers and
-    /// constraints alone determine it; `None` for a lost frame. What
-    /// [`crate::track::smooth_angles`] weighs the frame by; not serialised.
-    #[serde(skip)]
-    pub angle_variance: Option<[f64; NUM_ANGLES]>,
+    /// Each joint angle's standard deviation (radians) as this frame's
+    /// markers and constraints alone determine it, without the motion
+    /// term: about `angles.unmeasured_sigma` for an angle they leave free.
+    /// What [`crate::track::smooth_angles`] weighs the frame by; absent for
+    /// a lost frame or with the steadying off.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub angle_sd: Option<PerAngle>,
 }
 
 /// One frame's result.
@@ -225,5 +254,22 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("index_dip_flexion"), "{err}");
+    }
+
+    #[test]
+    fn a_per_angle_map_names_every_angle_and_refuses_one_missing() {
+        let sd = PerAngle(std::array::from_fn(|i| 0.01 * (i + 1) as f64));
+        let mut json = serde_json::to_value(sd).unwrap();
+        assert_eq!(json.as_object().unwrap().len(), NUM_ANGLES);
+        assert_eq!(json["thumb_cmc_abduction"], serde_json::json!(0.01));
+        assert_eq!(
+            serde_json::from_value::<PerAngle>(json.clone()).unwrap(),
+            sd
+        );
+        json.as_object_mut().unwrap().remove("little_dip_flexion");
+        let err = serde_json::from_value::<PerAngle>(json)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("little_dip_flexion"), "{err}");
     }
 }

@@ -13,7 +13,7 @@ pub mod descriptor;
 pub mod json;
 pub mod sequence;
 
-pub use descriptor::{Descriptor, Params, Quality, Status};
+pub use descriptor::{Descriptor, Params, PerAngle, Quality, Status};
 pub use sequence::{Frame, InputError, Label, Marker, Observation, Sequence};
 pub mod detect;
 pub mod eval;

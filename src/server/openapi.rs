@@ -52,15 +52,17 @@ fn descriptor_example() -> serde_json::Value {
         .collect();
     let mut params = serde_json::json!({"position": [0.0, 0.08, 0.5], "orientation": [0.5, -0.5, 0.5, -0.5],
         "orientation_rpy": [-FRAC_PI_2, 0.0, -FRAC_PI_2]});
+    let mut angle_sd = serde_json::json!({});
     for name in ANGLE_NAMES {
         params[name] = serde_json::json!(if name.ends_with("flexion") { 0.3 } else { 0.0 });
+        angle_sd[name] = serde_json::json!(0.05);
     }
     serde_json::json!({
         "frame": 12, "t": 0.4, "status": "tracking", "handedness": "right",
         "joints": joints, "projected": projected, "params": params,
         "used": ["wrist", "index_mcp", "index_tip"], "missing": ["ring_dip"],
         "quality": {"rms_px": 0.4, "iterations": 5, "cost": 1.2, "strain": 0.01, "deviation": 0.002,
-            "confidence": vec![0.95; 21], "refits": 0}
+            "confidence": vec![0.95; 21], "refits": 0, "angle_sd": angle_sd}
     })
 }
 

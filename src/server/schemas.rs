@@ -191,7 +191,9 @@ pub struct DescriptorDoc {
     used: Vec<String>,
     missing: Vec<String>,
     rejected: Option<Vec<String>>,
-    /// `rms_px`, `iterations`, `cost`, `strain`, `deviation`, `confidence` (21), `refits`.
+    /// `rms_px`, `iterations`, `cost`, `strain`, `deviation`, `confidence` (21), `refits`;
+    /// unless the frame is lost, `angle_sd`: per named angle, its standard
+    /// deviation (radians) from the frame's markers alone.
     quality: BTreeMap<String, Value>,
     /// Markers that name only their finger (the simple glove): how each
     /// finger's candidates were sorted onto the points the glove marks on it.

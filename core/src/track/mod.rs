@@ -23,7 +23,7 @@ use nalgebra::{UnitQuaternion, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::camera::Camera;
-use crate::descriptor::{Descriptor, Params, Quality, Status};
+use crate::descriptor::{Descriptor, Params, PerAngle, Quality, Status};
 use crate::fit::{ALL_ACTIVE, FitConfig, FitResult, Fitter, Prior, Problem, Targets};
 use crate::model::{
     ANGLES, Finger, HandGeometry, Joint, Kinematics, MarkerModel, NUM_ANGLES, NUM_JOINTS,
@@ -270,16 +270,17 @@ impl Tracker {
         self.remember(&outcome, status, t);
         let mut descriptor = self.describe(frame, t, status, &outcome);
         if status != Status::Lost {
-            descriptor.quality.angle_variance = self.angle_variance(&outcome);
+            descriptor.quality.angle_sd = self.angle_sd(&outcome);
         }
         descriptor
     }
 
-    /// Each angle's variance from the frame's markers and constraints
-    /// alone, without the motion term: what the frame itself measured. A
-    /// weak prior ([`AngleSmoothingConfig::unmeasured_sigma`]) stands for
-    /// the angles they leave free, which would leave the system singular.
-    fn angle_variance(&mut self, outcome: &Outcome) -> Option<[f64; NUM_ANGLES]> {
+    /// Each angle's standard deviation from the frame's markers and
+    /// constraints alone, without the motion term: what the frame itself
+    /// measured. A weak prior ([`AngleSmoothingConfig::unmeasured_sigma`])
+    /// stands for the angles they leave free, which would leave the system
+    /// singular.
+    fn angle_sd(&mut self, outcome: &Outcome) -> Option<PerAngle> {
         let c = &self.config.angles;
         if !c.enabled {
             return None;
@@ -307,7 +308,9 @@ impl Tracker {
             &outcome.fit.pose,
         );
         self.scratch.fit_config.stabilisers.hidden_curl = fit_curl;
-        variance.map(|v| std::array::from_fn(|a| v[ANGLES + a]))
+        let sd: [f64; NUM_ANGLES] =
+            std::array::from_fn(|a| variance.map_or(f64::NAN, |v| v[ANGLES + a].sqrt()));
+        sd.iter().all(|x| x.is_finite()).then_some(PerAngle(sd))
     }
 
     /// Tracks a marker frame of a sequence (image frames carry no observations
@@ -1164,7 +1167,7 @@ impl Tracker {
                 deviation: deviation(&self.hand, &outcome.fit.pose, outcome.predicted.as_ref()),
                 confidence,
                 refits: outcome.refits,
-                angle_variance: None,
+                angle_sd: None,
             },
             correspondence: self.describe_fingers(),
         }

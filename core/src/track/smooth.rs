@@ -319,14 +319,10 @@ pub fn smooth_depth(tracker: &Tracker, descriptors: &mut [Descriptor]) {
 /// Steadies each joint angle over a recording's descriptors, in place (see
 /// [`crate::track::AngleSmoothingConfig`]): each frame counts by the
 /// variance its own markers and constraints gave the angle
-/// (`quality.angle_variance`); frames without one (lost) are carried across.
+/// (`quality.angle_sd`); frames without one (lost) are carried across.
 pub fn smooth_angles(tracker: &Tracker, descriptors: &mut [Descriptor]) {
     let config = &tracker.config().angles;
-    if !config.enabled
-        || descriptors
-            .iter()
-            .all(|d| d.quality.angle_variance.is_none())
-    {
+    if !config.enabled || descriptors.iter().all(|d| d.quality.angle_sd.is_none()) {
         return;
     }
     let times: Vec<f64> = descriptors.iter().map(|d| d.t).collect();
@@ -334,7 +330,10 @@ pub fn smooth_angles(tracker: &Tracker, descriptors: &mut [Descriptor]) {
     let mut measured = vec![None; descriptors.len()];
     for a in 0..NUM_ANGLES {
         for (m, (d, pose)) in measured.iter_mut().zip(descriptors.iter().zip(&poses)) {
-            *m = d.quality.angle_variance.map(|v| (pose.angles[a], v[a]));
+            *m = d
+                .quality
+                .angle_sd
+                .map(|sd| (pose.angles[a], sd.0[a] * sd.0[a]));
         }
         let smoothed = rts_scalar(&times, &measured, config.acceleration, config.outlier_gate);
         for ((pose, m), value) in poses.iter_mut().zip(&measured).zip(smoothed) {
@@ -344,7 +343,7 @@ pub fn smooth_angles(tracker: &Tracker, descriptors: &mut [Descriptor]) {
         }
     }
     for (d, pose) in descriptors.iter_mut().zip(&poses) {
-        if d.quality.angle_variance.is_some() {
+        if d.quality.angle_sd.is_some() {
             set_pose(tracker, d, pose);
         }
     }

@@ -464,7 +464,7 @@ fn steadying_the_angles_helps_a_recording_with_hidden_markers_and_leaves_an_exac
         let setup = Tracker::new(camera.clone(), hand.clone(), TrackerConfig::default());
         let held = Tracker::new(camera, hand.clone(), without_angle_smoothing());
         let steadied = track_recording(&setup, &frames, Smoothing::Steadied);
-        assert!(steadied.iter().all(|d| d.quality.angle_variance.is_some()));
+        assert!(steadied.iter().all(|d| d.quality.angle_sd.is_some()));
         let (s, h) = (
             mean_mpjpe(&steadied, &hand, &truth),
             mean_mpjpe(
@@ -812,4 +812,42 @@ fn a_ring_the_prediction_shows_mostly_hidden_weighs_less_in_the_fit() {
         }
     }
     assert!(flagged >= 20, "{flagged} rings flagged");
+}
+
+#[test]
+fn an_angle_whose_markers_a_frame_lacks_is_reported_as_far_less_certain() {
+    // All 21 markers but the little finger's PIP, DIP and tip: its MCP's
+    // abduction is then free (measured: 1.0 rad, the weak prior's) and its
+    // flexions up to the constraints (0.44 rad against 0.11 for the
+    // index finger's PIP).
+    let (camera, hand) = (Camera::vga(), HandGeometry::default());
+    let mut tracker = Tracker::new(camera.clone(), hand.clone(), TrackerConfig::default());
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let little = [Joint::LittlePip, Joint::LittleDip, Joint::LittleTip];
+    let mut last = None;
+    for i in 0..10 {
+        let mut seen = markers(&hand, &camera, &path(i, 30.0), 0.3, &mut rng);
+        seen.retain(|o| !matches!(o.label, Label::Joint(j) if little.contains(&j)));
+        last = Some(tracker.track(i as f64 / 30.0, &seen));
+    }
+    let d = last.unwrap();
+    let sd = d
+        .quality
+        .angle_sd
+        .expect("a tracked frame reports its angles' spread");
+    let of = |name: &str| sd.0[crate::model::angle_index(name).unwrap()];
+    let unmeasured = TrackerConfig::default().angles.unmeasured_sigma;
+    assert!(
+        of("little_pip_flexion") > 3.0 * of("index_pip_flexion"),
+        "{sd:?}"
+    );
+    assert!(of("little_mcp_abduction") > 0.99 * unmeasured, "{sd:?}");
+    assert!(of("index_mcp_abduction") < 0.05 * unmeasured, "{sd:?}");
+    let json = serde_json::to_value(&d).unwrap();
+    assert_eq!(
+        json["quality"]["angle_sd"]["index_pip_flexion"],
+        of("index_pip_flexion")
+    );
+    let back: Descriptor = serde_json::from_value(json).unwrap();
+    assert_eq!(back.quality.angle_sd, Some(sd));
 }
