@@ -320,7 +320,13 @@ pub struct CorrespondenceConfig {
     /// runaway; it only changes which way the sequence falls. From frame 43
     /// the hand recedes, seen only by finger markers, and both settings fit
     /// them to 0.1–1 px at depths 4–6 cm wrong. Without the cost it happens
-    /// to come back at frame 49, with it it does not.
+    /// to come back at frame 49, with it it does not. With the palm's discs
+    /// weighed ([`CorrespondenceConfig::image_disc_weight`]) 12 gives
+    /// 8.05 / 7.88 / 7.54 mm against 8.18 / 8.02 / 7.88 (seeds 1101–1164 /
+    /// 1201–1264 / 1301–1364), exact occluded lists (1101–1164) 6.34 →
+    /// 5.42, lists with dropped or spurious markers better too, but lists
+    /// with 1.5 px noise, spurious and dropped markers together (1101–1116)
+    /// 31.30 → 37.70 mm, three of 16 running away.
     pub skipped_point_cost: f64,
     /// Markers that name only their finger: let a finger's assignment leave
     /// one candidate out as spurious (beyond those the counts force) when
