@@ -4,6 +4,7 @@
 
 use std::collections::BTreeMap;
 
+use glovetrack_core::{Finger, Joint};
 use serde_json::Value;
 use utoipa::ToSchema;
 
@@ -84,6 +85,53 @@ impl ToSchema for Point3Doc {
     }
 }
 
+/// A string schema that takes one of `names` (written by hand: the names
+/// are the core's, which knows no web crates).
+fn names_schema<'a>(
+    names: impl IntoIterator<Item = &'a str>,
+    description: &str,
+) -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+    use utoipa::openapi::schema::{ObjectBuilder, Type};
+    ObjectBuilder::new()
+        .schema_type(Type::String)
+        .enum_values(Some(names))
+        .description(Some(description))
+        .into()
+}
+
+/// One of the 21 point names of SPEC §2.
+pub struct JointNameDoc;
+
+impl utoipa::PartialSchema for JointNameDoc {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        names_schema(
+            Joint::ALL.iter().map(|j| j.name()),
+            "A point name (SPEC §2), e.g. `wrist`, `index_tip`",
+        )
+    }
+}
+
+impl ToSchema for JointNameDoc {
+    fn name() -> std::borrow::Cow<'static, str> {
+        "JointName".into()
+    }
+}
+
+/// One of the five finger names.
+pub struct FingerNameDoc;
+
+impl utoipa::PartialSchema for FingerNameDoc {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        names_schema(Finger::ALL.iter().map(|f| f.name()), "A finger")
+    }
+}
+
+impl ToSchema for FingerNameDoc {
+    fn name() -> std::borrow::Cow<'static, str> {
+        "FingerName".into()
+    }
+}
+
 /// `unique` (default), `simple`, or an inline glove definition (an object).
 #[derive(ToSchema)]
 #[schema(as = Glove, example = json!("unique"))]
@@ -110,10 +158,8 @@ pub enum GloveNameDoc {
 #[schema(as = Marker, example = json!({"joint": "index_tip", "x": 280.4, "y": 121.9}))]
 #[allow(dead_code)]
 pub struct MarkerDoc {
-    /// One of the 21 point names of SPEC §2, e.g. `wrist`, `index_tip`.
-    joint: Option<String>,
-    /// `thumb`, `index`, `middle`, `ring` or `little`.
-    finger: Option<String>,
+    joint: Option<JointNameDoc>,
+    finger: Option<FingerNameDoc>,
     x: f64,
     y: f64,
     /// Detector confidence.
@@ -188,9 +234,9 @@ pub struct DescriptorDoc {
     /// `position` (m), `orientation` `[qw, qx, qy, qz]`, `orientation_rpy`
     /// and the 20 named angles (radians).
     params: BTreeMap<String, Value>,
-    used: Vec<String>,
-    missing: Vec<String>,
-    rejected: Option<Vec<String>>,
+    used: Vec<JointNameDoc>,
+    missing: Vec<JointNameDoc>,
+    rejected: Option<Vec<JointNameDoc>>,
     /// `rms_px`, `iterations`, `cost`, `strain`, `deviation`, `confidence` (21), `refits`;
     /// unless the frame is lost, `angle_sd`: per named angle, its standard
     /// deviation (radians) from the frame's markers alone.
@@ -208,8 +254,7 @@ pub struct DescriptorDoc {
 #[schema(as = FingerCorrespondence)]
 #[allow(dead_code)]
 pub struct FingerCorrespondenceDoc {
-    /// `thumb`, `index`, `middle`, `ring` or `little`.
-    finger: String,
+    finger: FingerNameDoc,
     /// The finger's marked points, palm outward, each with the candidate
     /// chosen for it (null: none left for it).
     assigned: Vec<AssignedMarkerDoc>,
@@ -231,8 +276,7 @@ pub struct FingerCorrespondenceDoc {
 #[schema(as = AssignedMarker)]
 #[allow(dead_code)]
 pub struct AssignedMarkerDoc {
-    /// A point name (SPEC §2), e.g. `index_pip`.
-    joint: String,
+    joint: JointNameDoc,
     /// Position of the candidate among the frame's markers; null when none.
     marker: Option<usize>,
 }
