@@ -167,20 +167,49 @@ pub struct MarkerDoc {
     score: Option<f64>,
 }
 
-/// One frame: `t` and `markers`, or an image (`image` path in uploads,
-/// `image_base64` anywhere).
+/// One frame: `t` and exactly one of `markers`, `image` (a path; in
+/// uploads, the multipart part's name) or `image_base64`.
 #[derive(ToSchema)]
 #[schema(as = Frame, example = json!({"t": 0.033, "markers": [{"joint": "wrist", "x": 301.2, "y": 388.0},
     {"joint": "index_tip", "x": 280.4, "y": 121.9}]}))]
 #[allow(dead_code)]
-pub struct FrameDoc {
+#[serde(untagged)]
+pub enum FrameDoc {
+    Markers(MarkerFrameDoc),
+    Image(ImageFrameDoc),
+    ImageBase64(ImageBase64FrameDoc),
+}
+
+/// A frame of marker candidates.
+#[derive(ToSchema)]
+#[schema(as = MarkerFrame)]
+#[allow(dead_code)]
+pub struct MarkerFrameDoc {
     /// Timestamp, seconds; increasing within a session.
     t: f64,
-    markers: Option<Vec<MarkerDoc>>,
-    /// Path of a PNG or JPEG (multipart uploads: the part's name).
-    image: Option<String>,
-    /// A PNG or JPEG, base64.
-    image_base64: Option<String>,
+    markers: Vec<MarkerDoc>,
+}
+
+/// A frame given as a PNG or JPEG file.
+#[derive(ToSchema)]
+#[schema(as = ImageFrame)]
+#[allow(dead_code)]
+pub struct ImageFrameDoc {
+    /// Timestamp, seconds; increasing within a session.
+    t: f64,
+    /// Path of the PNG or JPEG (multipart uploads: the part's name).
+    image: String,
+}
+
+/// A frame given as a PNG or JPEG inline.
+#[derive(ToSchema)]
+#[schema(as = ImageBase64Frame)]
+#[allow(dead_code)]
+pub struct ImageBase64FrameDoc {
+    /// Timestamp, seconds; increasing within a session.
+    t: f64,
+    /// The PNG or JPEG, base64.
+    image_base64: String,
 }
 
 /// A sequence file (INTERFACES §1).
