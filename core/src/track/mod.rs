@@ -308,8 +308,9 @@ impl Tracker {
             &outcome.fit.pose,
         );
         self.scratch.fit_config.stabilisers.hidden_curl = fit_curl;
-        let sd: [f64; NUM_ANGLES] =
-            std::array::from_fn(|a| variance.map_or(f64::NAN, |v| v[ANGLES + a].sqrt()));
+        let variance = variance?;
+        let sd: [f64; NUM_ANGLES] = std::array::from_fn(|a| variance[ANGLES + a].sqrt());
+        // JSON has no NaN or infinity.
         sd.iter().all(|x| x.is_finite()).then_some(PerAngle(sd))
     }
 
