@@ -14,6 +14,12 @@ pub struct Evaluation {
     uncertain: usize,
     mpjpe: Vec<f64>,
     mpjpe_wrist: Vec<f64>,
+    /// Mean point confidence of each frame, beside `mpjpe`.
+    confidence: Vec<f64>,
+    /// Whether each frame's status was `tracking`, beside `mpjpe`.
+    tracking: Vec<bool>,
+    /// Frames whose truth carries parameters (synthetic ones).
+    param_frames: usize,
     position: f64,
     orientation: f64,
     angles: [f64; NUM_ANGLES],
@@ -33,6 +39,16 @@ pub struct EvalReport {
     pub mpjpe_p95_mm: f64,
     pub lost_share: f64,
     pub uncertain_share: f64,
+    /// Mean per-joint position error over the frames whose status is
+    /// `tracking` (0 when there are none).
+    pub mpjpe_tracking_mm: f64,
+    /// Spearman's rank correlation between a frame's mean point confidence
+    /// and its MPJPE: −1 when the least confident frames are exactly the
+    /// worst ones, 0 when confidence says nothing about the error.
+    pub confidence_error_rank_correlation: f64,
+    /// Frames whose truth has parameters: the parameter errors below are
+    /// over these only (a real recording's truth is joints alone).
+    pub frames_with_params: usize,
     /// Mean wrist position error, centimetres.
     pub position_error_cm: f64,
     /// Mean orientation error, degrees.
@@ -67,7 +83,14 @@ impl Evaluation {
         }
         self.mpjpe.push(abs / NUM_JOINTS as f64);
         self.mpjpe_wrist.push(rel / NUM_JOINTS as f64);
-        let (pose, want) = (d.params.to_pose(), truth.params.to_pose());
+        self.confidence
+            .push(d.quality.confidence.iter().sum::<f64>() / NUM_JOINTS as f64);
+        self.tracking.push(d.status == Status::Tracking);
+        let Some(params) = &truth.params else {
+            return;
+        };
+        self.param_frames += 1;
+        let (pose, want) = (d.params.to_pose(), params.to_pose());
         self.position += (pose.position - want.position).norm();
         self.orientation += pose.orientation.angle_to(&want.orientation);
         for (i, e) in self.angles.iter_mut().enumerate() {
@@ -82,6 +105,9 @@ impl Evaluation {
         self.uncertain += other.uncertain;
         self.mpjpe.extend_from_slice(&other.mpjpe);
         self.mpjpe_wrist.extend_from_slice(&other.mpjpe_wrist);
+        self.confidence.extend_from_slice(&other.confidence);
+        self.tracking.extend_from_slice(&other.tracking);
+        self.param_frames += other.param_frames;
         self.position += other.position;
         self.orientation += other.orientation;
         for i in 0..NUM_ANGLES {
@@ -93,6 +119,7 @@ impl Evaluation {
     /// The summary so far.
     pub fn report(&self) -> EvalReport {
         let n = self.frames.max(1) as f64;
+        let np = self.param_frames.max(1) as f64;
         let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
         let mut sorted = self.mpjpe.clone();
         sorted.sort_by(f64::total_cmp);
@@ -102,7 +129,7 @@ impl Evaluation {
         let angle_error_deg: Vec<(String, f64)> = ANGLE_NAMES
             .iter()
             .zip(self.angles.iter())
-            .map(|(name, e)| (name.to_string(), (e / n).to_degrees()))
+            .map(|(name, e)| (name.to_string(), (e / np).to_degrees()))
             .collect();
         EvalReport {
             frames: self.frames,
@@ -111,12 +138,90 @@ impl Evaluation {
             mpjpe_p95_mm: 1000.0 * p95.unwrap_or(0.0),
             lost_share: self.lost as f64 / n,
             uncertain_share: self.uncertain as f64 / n,
-            position_error_cm: 100.0 * self.position / n,
-            orientation_error_deg: (self.orientation / n).to_degrees(),
+            mpjpe_tracking_mm: {
+                let seen: Vec<f64> = self
+                    .mpjpe
+                    .iter()
+                    .zip(&self.tracking)
+                    .filter(|(_, t)| **t)
+                    .map(|(e, _)| *e)
+                    .collect();
+                1000.0 * mean(&seen)
+            },
+            confidence_error_rank_correlation: rank_correlation(&self.confidence, &self.mpjpe),
+            frames_with_params: self.param_frames,
+            position_error_cm: 100.0 * self.position / np,
+            orientation_error_deg: (self.orientation / np).to_degrees(),
             mean_angle_error_deg: angle_error_deg.iter().map(|(_, e)| e).sum::<f64>()
                 / NUM_ANGLES as f64,
             angle_error_deg,
             iterations_per_frame: self.iterations as f64 / n,
         }
+    }
+}
+
+/// Spearman's rank correlation of two equally long samples (ties share
+/// their mean rank); 0 when either is constant or there are fewer than two.
+pub fn rank_correlation(a: &[f64], b: &[f64]) -> f64 {
+    let (ra, rb) = (ranks(a), ranks(b));
+    let n = ra.len().min(rb.len());
+    if n < 2 {
+        return 0.0;
+    }
+    let mean = (n as f64 - 1.0) / 2.0;
+    let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
+    for i in 0..n {
+        let (x, y) = (ra[i] - mean, rb[i] - mean);
+        sab += x * y;
+        saa += x * x;
+        sbb += y * y;
+    }
+    if saa == 0.0 || sbb == 0.0 {
+        0.0
+    } else {
+        sab / (saa * sbb).sqrt()
+    }
+}
+
+/// Rank of each value from 0, ties given the mean of their ranks.
+fn ranks(values: &[f64]) -> Vec<f64> {
+    let mut order: Vec<usize> = (0..values.len()).collect();
+    order.sort_by(|&i, &j| values[i].total_cmp(&values[j]));
+    let mut out = vec![0.0; values.len()];
+    let mut start = 0;
+    while start < order.len() {
+        let mut end = start + 1;
+        while end < order.len() && values[order[end]] == values[order[start]] {
+            end += 1;
+        }
+        let rank = (start + end - 1) as f64 / 2.0;
+        for &i in &order[start..end] {
+            out[i] = rank;
+        }
+        start = end;
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::rank_correlation;
+    use approx::assert_relative_eq;
+
+    #[test]
+    fn rank_correlation_is_one_for_any_increasing_relation_and_minus_one_for_decreasing() {
+        let a = [1.0, 2.0, 3.0, 10.0, 11.0];
+        let up = a.map(|x: f64| x.exp());
+        let down = a.map(|x| -x * x);
+        assert_relative_eq!(rank_correlation(&a, &up), 1.0, epsilon = 1e-12);
+        assert_relative_eq!(rank_correlation(&a, &down), -1.0, epsilon = 1e-12);
+        assert_eq!(rank_correlation(&a, &[4.0; 5]), 0.0);
+    }
+
+    #[test]
+    fn tied_values_share_their_rank() {
+        // Ranks 0.5, 0.5, 2 against 0, 1, 2: Pearson's r is 1.5 / √3.
+        let r = rank_correlation(&[1.0, 1.0, 2.0], &[1.0, 2.0, 3.0]);
+        assert_relative_eq!(r, 1.5 / 3f64.sqrt(), epsilon = 1e-12);
     }
 }

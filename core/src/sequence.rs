@@ -123,12 +123,15 @@ pub struct Marker {
     pub score: Option<f64>,
 }
 
-/// Ground truth of a synthetic frame.
+/// Ground truth of a frame: synthetic, or a recording's measured joints.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Truth {
     /// The 21 points in the camera frame, metres.
     pub joints: Vec<[f64; 3]>,
-    pub params: Params,
+    /// The model parameters that made the joints (synthetic frames only: a
+    /// real hand's joints have no exact parameters in our model).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub params: Option<Params>,
     /// Points whose marker the camera can see.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub visible: Option<Vec<Joint>>,

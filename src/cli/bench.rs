@@ -152,7 +152,8 @@ fn measure(name: &'static str, seq: &Sequence, repeat: usize) -> Result<Case, Cl
         let mut pose = seq.frames[0]
             .truth
             .as_ref()
-            .map(|t| t.params.to_pose())
+            .and_then(|t| t.params)
+            .map(|p| p.to_pose())
             .ok_or_else(|| CliError::Other("no truth".into()))?;
         let mut iterations = 0u64;
         let start = Instant::now();

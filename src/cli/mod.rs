@@ -17,6 +17,7 @@ mod calibrate;
 mod detect;
 mod eval;
 pub mod loadtest;
+mod project;
 mod serve;
 mod synth;
 mod track;
@@ -37,6 +38,8 @@ enum Command {
     Track(track::TrackArgs),
     /// Write a synthetic sequence with ground truth.
     Synth(synth::SynthArgs),
+    /// A sequence with truth from recorded 3D joints (real hands).
+    ProjectJoints(project::ProjectArgs),
     /// Score a sequence's descriptors against its ground truth.
     Eval(eval::EvalArgs),
     /// Measure fitting and end-to-end tracking speed.
@@ -90,6 +93,7 @@ pub fn main() -> ExitCode {
         Command::Track(a) => track::run(a),
         Command::Synth(a) => synth::run(a),
         Command::Eval(a) => eval::run(a),
+        Command::ProjectJoints(a) => project::run(a),
         Command::Bench(a) => bench::run(a),
         Command::Loadtest(a) => loadtest::run(a),
         Command::Detect(a) => detect::run(a),

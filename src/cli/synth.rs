@@ -158,12 +158,15 @@ fn render_frames(seq: &mut Sequence, dir: &Path, output: &Path, seed: u64) -> Re
         let Some(truth) = frame.truth.as_mut() else {
             continue;
         };
+        let Some(params) = truth.params else {
+            continue;
+        };
         let frame_seed = seed ^ ((i as u64) << 20);
         let rendered = renderer
             .render(
                 &seq.camera,
                 &hand,
-                &truth.params.to_pose(),
+                &params.to_pose(),
                 &glove,
                 &config,
                 frame_seed,

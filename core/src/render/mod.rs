@@ -931,7 +931,7 @@ pub(crate) fn render_sequence(
         .enumerate()
         .step_by(step)
         .map(|(i, frame)| {
-            let pose = frame.truth.as_ref().unwrap().params.to_pose();
+            let pose = frame.truth.as_ref().unwrap().params.unwrap().to_pose();
             let config = RenderConfig::default();
             let out = renderer
                 .render(&seq.camera, &hand, &pose, glove, &config, i as u64)

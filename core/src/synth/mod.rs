@@ -10,12 +10,14 @@
 
 mod motion;
 mod observe;
+mod recording;
 
 mod schedule;
 pub mod shapes;
 
 pub use crate::model::occlusion::{self, visible_points};
 pub use motion::MotionSpeed;
+pub use recording::{HandGiven, JointRecording, ProjectionOptions, project_recording};
 pub use shapes::{SHAPE_NAMES, shape};
 
 use nalgebra::{UnitQuaternion, Vector3};
@@ -407,7 +409,7 @@ pub fn generate(config: &SynthConfig) -> Result<Sequence, SynthError> {
                 markers: Some(observed.markers),
                 truth: Some(Truth {
                     joints: points.iter().map(|p| [p.x, p.y, p.z]).collect(),
-                    params: Params::from_pose(&pose),
+                    params: Some(Params::from_pose(&pose)),
                     visible: Some(visible),
                 }),
                 ..Frame::default()

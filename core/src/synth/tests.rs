@@ -292,7 +292,7 @@ fn truth_joints_are_the_forward_kinematics_of_the_truth_params() {
         assert_eq!(hand.handedness, handedness);
         for frame in &seq.frames {
             let t = truth(frame);
-            let fk = forward_kinematics(&hand, &t.params.to_pose());
+            let fk = forward_kinematics(&hand, &t.params.unwrap().to_pose());
             for (p, q) in fk.iter().zip(t.joints.iter()) {
                 assert!((p - Vector3::from(*q)).norm() < 1e-9);
             }
@@ -308,7 +308,7 @@ fn truth_angles_stay_within_the_range_limits() {
     });
     let limits = HandGeometry::default().limits;
     for frame in &seq.frames {
-        for (a, l) in truth(frame).params.angles.iter().zip(limits.iter()) {
+        for (a, l) in truth(frame).params.unwrap().angles.iter().zip(limits.iter()) {
             assert!(l[0] - 1e-12 <= *a && *a <= l[1] + 1e-12);
         }
     }
@@ -326,7 +326,7 @@ fn the_listed_shapes_are_visited_in_order() {
     };
     let seq = run(&cfg);
     let (fist, l) = (shape("fist").unwrap(), shape("l").unwrap());
-    let angles = |i: usize| truth(&seq.frames[i]).params.angles;
+    let angles = |i: usize| truth(&seq.frames[i]).params.unwrap().angles;
     assert_eq!(angles(5), fist);
     assert_eq!(angles(25), l);
     assert_eq!(angles(44), fist);
@@ -344,7 +344,7 @@ fn the_random_tour_moves_through_many_shapes() {
     });
     let mut visited: Vec<&str> = Vec::new();
     for frame in &seq.frames {
-        let angles = truth(frame).params.angles;
+        let angles = truth(frame).params.unwrap().angles;
         if let Some(name) = SHAPE_NAMES.iter().find(|n| shape(n) == Some(angles))
             && visited.last() != Some(name)
         {
@@ -367,7 +367,7 @@ fn a_left_hand_is_the_mirror_image_of_the_right_one() {
     });
     assert_eq!(left.hand.handedness, Handedness::Left);
     for (r, l) in right.frames.iter().zip(left.frames.iter()) {
-        assert_eq!(truth(r).params.angles, truth(l).params.angles);
+        assert_eq!(truth(r).params.unwrap().angles, truth(l).params.unwrap().angles);
         assert_eq!(truth(r).visible, truth(l).visible);
         for (p, q) in truth(r).joints.iter().zip(truth(l).joints.iter()) {
             assert!((Vector3::new(-p[0], p[1], p[2]) - Vector3::from(*q)).norm() < 1e-12);
@@ -518,7 +518,7 @@ fn peaks(seq: &Sequence) -> (f64, f64) {
             (j[0] + j[Joint::MiddleMcp.index()]) / 2.0
         };
         travel = travel.max((centre(&pair[1]) - centre(&pair[0])).norm() / dt / hand_length);
-        let q = |f: &Frame| truth(f).params.to_pose().orientation;
+        let q = |f: &Frame| truth(f).params.unwrap().to_pose().orientation;
         turn = turn.max((q(&pair[1]) * q(&pair[0]).inverse()).angle().to_degrees() / dt);
     }
     (travel, turn)
@@ -553,10 +553,10 @@ fn a_still_hand_keeps_its_place_and_shows_its_back() {
         motion: MotionSpeed::Still,
         ..config(3)
     });
-    let first = truth(&seq.frames[0]).params;
+    let first = truth(&seq.frames[0]).params.unwrap();
     for frame in &seq.frames {
-        assert_eq!(truth(frame).params.position, first.position);
-        assert_eq!(truth(frame).params.orientation, first.orientation);
+        assert_eq!(truth(frame).params.unwrap().position, first.position);
+        assert_eq!(truth(frame).params.unwrap().orientation, first.orientation);
     }
     // Fingers up in the image, back toward the camera.
     let rotation = first.to_pose().orientation;
@@ -577,7 +577,7 @@ fn a_moving_hand_starts_with_its_back_to_the_camera() {
             motion: MotionSpeed::Fast,
             ..config(seed)
         });
-        let rotation = truth(&seq.frames[0]).params.to_pose().orientation;
+        let rotation = truth(&seq.frames[0]).params.unwrap().to_pose().orientation;
         assert!((rotation * Vector3::y() - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-9);
     }
 }
@@ -593,7 +593,7 @@ fn the_palm_sometimes_turns_toward_the_camera() {
         .frames
         .iter()
         .filter(|f| {
-            let pose = truth(f).params.to_pose();
+            let pose = truth(f).params.unwrap().to_pose();
             // The back's normal points away from the camera.
             (pose.orientation * Vector3::y()).dot(&(-pose.position)) < 0.0
         })

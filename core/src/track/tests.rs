@@ -455,7 +455,7 @@ fn steadying_the_angles_helps_a_recording_with_hidden_markers_and_leaves_an_exac
         let truth: Vec<Pose> = seq
             .frames
             .iter()
-            .map(|f| f.truth.as_ref().unwrap().params.to_pose())
+            .map(|f| f.truth.as_ref().unwrap().params.unwrap().to_pose())
             .collect();
         (seq.camera, hand, frames, truth)
     };

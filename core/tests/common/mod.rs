@@ -27,7 +27,7 @@ pub fn track_rendered(
         .iter()
         .enumerate()
         .map(|(i, f)| {
-            let pose = f.truth.as_ref().unwrap().params.to_pose();
+            let pose = f.truth.as_ref().unwrap().params.unwrap().to_pose();
             let render = RenderConfig::default();
             let out = renderer
                 .render(&seq.camera, &hand, &pose, &glove, &render, frame_seed(i))

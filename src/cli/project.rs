@@ -1,0 +1,71 @@
+//! `glovetrack project-joints RECORDING.json -o SEQ.json`: a sequence with
+//! truth from recorded 3D joints (see `scripts/real-hands.sh`).
+
+use std::path::PathBuf;
+
+use glovetrack_core::synth::{self, HandGiven, JointRecording, ProjectionOptions};
+
+use super::CliError;
+
+#[derive(clap::Args, Debug)]
+pub struct ProjectArgs {
+    /// `{camera, handedness?, fps, frames: [[[x, y, z] × 21], ...]}`, camera frame, metres.
+    pub recording: PathBuf,
+    /// Every point seen (default: hidden where the hand hides it).
+    #[arg(long)]
+    pub all_visible: bool,
+    /// Gaussian marker noise per axis, pixels.
+    #[arg(long, default_value_t = 0.0)]
+    pub noise: f64,
+    /// The frame whose joints are the sequence's `reference_joints`.
+    #[arg(long, default_value_t = 0)]
+    pub reference_frame: usize,
+    /// Give the tracker only the hand length measured in the reference frame.
+    #[arg(long)]
+    pub length_only: bool,
+    /// Keep frames from this index on.
+    #[arg(long, default_value_t = 0)]
+    pub first: usize,
+    /// Keep at most this many frames.
+    #[arg(long)]
+    pub count: Option<usize>,
+    /// Seed of the noise.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Where to write the sequence.
+    #[arg(short = 'o', long = "output")]
+    pub output: PathBuf,
+}
+
+pub fn run(args: ProjectArgs) -> Result<(), CliError> {
+    let text = std::fs::read_to_string(&args.recording)
+        .map_err(|e| CliError::Other(format!("{}: {e}", args.recording.display())))?;
+    let recording: JointRecording = glovetrack_core::sequence::parse_json(&text)
+        .map_err(|e| CliError::Input(format!("{}: {e}", args.recording.display())))?;
+    let options = ProjectionOptions {
+        occlusion: !args.all_visible,
+        noise_px: args.noise,
+        hand: if args.length_only {
+            HandGiven::Length(args.reference_frame)
+        } else {
+            HandGiven::Reference(args.reference_frame)
+        },
+        seed: args.seed,
+    };
+    let mut seq = synth::project_recording(&recording, &options)
+        .map_err(|e| CliError::Input(format!("{}: {e}", args.recording.display())))?;
+    let end = args
+        .count
+        .map_or(seq.frames.len(), |n| (args.first + n).min(seq.frames.len()));
+    if args.first >= end {
+        return Err(CliError::Input(format!(
+            "--first {} leaves no frame of {}",
+            args.first,
+            seq.frames.len()
+        )));
+    }
+    seq.frames.truncate(end);
+    seq.frames.drain(..args.first);
+    crate::io::write_sequence(&args.output, &seq)?;
+    Ok(())
+}
