@@ -175,7 +175,13 @@ fn the_cap_of_a_straight_finger_is_found_though_only_its_pip_ring_is_near() {
     .unwrap();
     let hand = seq.hand.geometry().unwrap();
     let glove = Glove::simple();
-    let pose = seq.frames[3].truth.as_ref().unwrap().params.unwrap().to_pose();
+    let pose = seq.frames[3]
+        .truth
+        .as_ref()
+        .unwrap()
+        .params
+        .unwrap()
+        .to_pose();
     let out = Renderer::default()
         .render(
             &seq.camera,

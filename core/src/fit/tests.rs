@@ -383,3 +383,70 @@ fn the_inverse_diagonal_matches_a_full_inverse() {
         assert_relative_eq!(diag[i], full[(i, i)], max_relative = 1e-9);
     }
 }
+
+#[test]
+fn point_sd_predicts_the_scatter_of_fits_to_noisy_markers() {
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let camera = Camera::vga();
+    let hand = HandGeometry::default();
+    let config = FitConfig {
+        robust_loss: RobustLoss::Squared,
+        ..FitConfig::default()
+    };
+    // Angles mid-range, where no limit's one-sided pull bends the cost.
+    let mut truth = random_pose(&mut rng, &hand);
+    for (a, l) in truth.angles.iter_mut().zip(hand.limits.iter()) {
+        *a = 0.5 * (l[0] + l[1]);
+    }
+    let exact = exact_targets(&hand, &camera, &truth);
+    let markers = MarkerModel::on_joints();
+    let problem = |targets| Problem {
+        hand: &hand,
+        markers: &markers,
+        camera: &camera,
+        targets,
+        prior: None,
+        active: &ALL_ACTIVE,
+    };
+    let mut fitter = Fitter::default();
+    let exact_problem = problem(&exact);
+    let predicted = fitter
+        .uncertainty(&config, &exact_problem, &truth)
+        .unwrap()
+        .point_sd;
+    // Fits to markers with 1 px noise (the config's sigma) scatter by it.
+    let runs = 300;
+    let mut sum_sq = [0.0; NUM_JOINTS];
+    let noisy: Vec<Targets> = (0..runs)
+        .map(|_| {
+            let mut t = exact;
+            for uv in t.uv.iter_mut() {
+                uv.x += rng.sample::<f64, _>(rand_distr::StandardNormal);
+                uv.y += rng.sample::<f64, _>(rand_distr::StandardNormal);
+            }
+            t
+        })
+        .collect();
+    for targets in &noisy {
+        let fit = fitter.fit(&config, &problem(targets), &truth);
+        let (a, b) = (
+            forward_kinematics(&hand, &fit.pose),
+            forward_kinematics(&hand, &truth),
+        );
+        for j in 0..NUM_JOINTS {
+            sum_sq[j] += (a[j] - b[j]).norm_squared();
+        }
+    }
+    for j in 0..NUM_JOINTS {
+        let measured = (sum_sq[j] / runs as f64).sqrt();
+        let ratio = measured / predicted[j];
+        assert!(
+            (0.75..1.33).contains(&ratio),
+            "joint {j}: {measured} m measured, {} predicted",
+            predicted[j]
+        );
+    }
+    // Depth is what a single view knows least: the wrist's s.d. exceeds a
+    // millimetre while its pixel moves by one.
+    assert!(predicted[0] > 1e-3, "{}", predicted[0]);
+}

@@ -1,6 +1,7 @@
 //! Forward kinematics of the 21 points and their analytic derivatives (SPEC §5.2).
 //!
-//! Every angle turns the rest of its chain about one axis through one pivot,
+//! Every angle turns the rest of its chain about one axis through one pivot
+//! (each flexion joint its own hinge, see [`HandGeometry::joint_frames`]),
 //! so d(point)/d(angle) is `axis × (point − pivot)`. The axes and pivots fall
 //! out of the forward pass from the wrist outward, so the whole Jacobian costs
 //! one cross product per non-zero column.
@@ -65,25 +66,41 @@ impl Kinematics {
             let frame = &hand.chain_frames[c];
             let abd = HandGeometry::abduction_sign(f) * a[0];
             let (sa, ca) = abd.sin_cos();
-            // frame · R_y(abd): the bone and flexion axes after abduction.
+            // frame · R_y(abd): the first bone's frame after abduction
+            // (columns: bone axis, back, hinge). Flexions about one hinge
+            // add up; a joint frame other than the identity turns the frame
+            // reached so far, and the next flexions add up from there.
             let (bx, by, bz) = (frame.column(0), frame.column(1), frame.column(2));
-            let bone0 = bx * ca - bz * sa;
-            let flex_axis = bx * sa + bz * ca;
+            let (mut axis, mut back, mut hinge) =
+                (bx * ca - bz * sa, by.into_owned(), bx * sa + bz * ca);
             let mut p = hand.palm[c];
             let base = 1 + 4 * c;
             self.points[base] = m * p + t;
-            let mut s = 0.0;
+            self.axes[c][0] = m * by * (mirror * HandGeometry::abduction_sign(f));
+            let mut s = 0.0f64;
             for k in 0..3 {
+                if k > 0 && hand.joint_frames[c][k - 1] != Matrix3::identity() {
+                    let (ss, cs) = s.sin_cos();
+                    let turned = Matrix3::from_columns(&[
+                        axis * cs - back * ss,
+                        axis * ss + back * cs,
+                        hinge,
+                    ]) * hand.joint_frames[c][k - 1];
+                    (axis, back, hinge) = (
+                        turned.column(0).into_owned(),
+                        turned.column(1).into_owned(),
+                        turned.column(2).into_owned(),
+                    );
+                    s = 0.0;
+                }
+                self.axes[c][k + 1] = m * hinge * (-mirror);
                 s += a[k + 1];
                 let (ss, cs) = s.sin_cos();
                 // R_z(−s) · x: flexion bends toward −y, the palm side.
-                let dir = bone0 * cs - by * ss;
+                let dir = axis * cs - back * ss;
                 p += dir * hand.bones[c][k];
                 self.points[base + k + 1] = m * p + t;
             }
-            let abd_axis = m * by * (mirror * HandGeometry::abduction_sign(f));
-            let flex_cam = m * flex_axis * (-mirror);
-            self.axes[c] = [abd_axis, flex_cam, flex_cam, flex_cam];
         }
         self.hand_axes = m;
         self.markers = self.points;
@@ -212,8 +229,27 @@ mod tests {
             } else {
                 Handedness::Left
             };
-            let hand =
+            let mut hand =
                 HandGeometry::from_hand_length(rng.random_range(0.14..0.22), handedness).unwrap();
+            if trial % 3 > 0 {
+                // Hinges that twist and bones that deviate (a real hand's).
+                for c in 0..5 {
+                    let roll = nalgebra::Rotation3::from_euler_angles(
+                        rng.random_range(-0.5..0.5),
+                        0.0,
+                        0.0,
+                    );
+                    hand.chain_frames[c] *= roll.matrix();
+                    for q in hand.joint_frames[c].iter_mut() {
+                        *q = *nalgebra::Rotation3::from_euler_angles(
+                            rng.random_range(-0.6..0.6),
+                            rng.random_range(-0.2..0.2),
+                            rng.random_range(-0.1..0.1),
+                        )
+                        .matrix();
+                    }
+                }
+            }
             let pose = random_pose(&mut rng, &hand);
             kin.update(&hand, &pose);
             for j in 0..NUM_JOINTS {

@@ -209,7 +209,10 @@ mod tests {
         let markers = f.markers.as_ref().unwrap();
         assert_eq!(markers.len(), NUM_JOINTS);
         let tip = Joint::IndexTip.index();
-        let m = markers.iter().find(|m| m.joint == Some(Joint::IndexTip)).unwrap();
+        let m = markers
+            .iter()
+            .find(|m| m.joint == Some(Joint::IndexTip))
+            .unwrap();
         let uv = rec.camera.project(&Vector3::from(rec.frames[2][tip]));
         assert!((m.x - uv.x).abs() < 1e-9 && (m.y - uv.y).abs() < 1e-9);
         assert_eq!(f.truth.as_ref().unwrap().joints, rec.frames[2]);

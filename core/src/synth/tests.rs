@@ -308,7 +308,13 @@ fn truth_angles_stay_within_the_range_limits() {
     });
     let limits = HandGeometry::default().limits;
     for frame in &seq.frames {
-        for (a, l) in truth(frame).params.unwrap().angles.iter().zip(limits.iter()) {
+        for (a, l) in truth(frame)
+            .params
+            .unwrap()
+            .angles
+            .iter()
+            .zip(limits.iter())
+        {
             assert!(l[0] - 1e-12 <= *a && *a <= l[1] + 1e-12);
         }
     }
@@ -367,7 +373,10 @@ fn a_left_hand_is_the_mirror_image_of_the_right_one() {
     });
     assert_eq!(left.hand.handedness, Handedness::Left);
     for (r, l) in right.frames.iter().zip(left.frames.iter()) {
-        assert_eq!(truth(r).params.unwrap().angles, truth(l).params.unwrap().angles);
+        assert_eq!(
+            truth(r).params.unwrap().angles,
+            truth(l).params.unwrap().angles
+        );
         assert_eq!(truth(r).visible, truth(l).visible);
         for (p, q) in truth(r).joints.iter().zip(truth(l).joints.iter()) {
             assert!((Vector3::new(-p[0], p[1], p[2]) - Vector3::from(*q)).norm() < 1e-12);

@@ -402,6 +402,9 @@ pub struct StatusConfig {
     pub noise_rate: f64,
     /// Frames whose RMS exceeds the estimate by this factor do not update it.
     pub noise_gate: f64,
+    /// The first this many frames (not lost) set the noise estimate as
+    /// their plain mean, whatever their status; the gate applies after.
+    pub noise_warmup_frames: usize,
     /// Take the fit's marker noise from the running estimate (`None`: the
     /// fit configuration's fixed value).
     pub adaptive_sigma: Option<AdaptiveSigma>,
@@ -434,6 +437,9 @@ pub struct StatusConfig {
     pub rejected_share: f64,
     /// Marker RMS up to this is `tracking`.
     pub uncertain_rms_mm: f64,
+    /// A point whose 3D standard deviation, as the frame's markers alone
+    /// place it, is this many millimetres has its confidence halved.
+    pub confident_point_sd_mm: f64,
     /// So is an RMS up to this many times the running noise estimate: a
     /// fit its refits left that far above the frame's noise explains the
     /// markers no better than a wrong pose would, and its velocity is
@@ -476,12 +482,14 @@ impl Default for StatusConfig {
             noise_floor_px: 0.5,
             noise_rate: 0.03,
             noise_gate: 1.5,
+            noise_warmup_frames: 3,
             adaptive_sigma: Some(AdaptiveSigma::default()),
             recovery_margin: 0.2,
             max_search_wait: 4,
             unanchored_depth_jump: 0.1,
             rejected_share: 0.25,
             uncertain_rms_mm: 7.0,
+            confident_point_sd_mm: 10.0,
             uncertain_noise_ratio: 4.0,
             ring_size_tolerance: 0.12,
             ring_size_min_rings: 3,

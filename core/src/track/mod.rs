@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::camera::Camera;
 use crate::descriptor::{Descriptor, Params, PerAngle, Quality, Status};
-use crate::fit::{ALL_ACTIVE, FitConfig, FitResult, Fitter, Prior, Problem, Targets};
+use crate::fit::{ALL_ACTIVE, FitConfig, FitResult, Fitter, Prior, Problem, Targets, Uncertainty};
 use crate::model::{
     ANGLES, Finger, HandGeometry, Joint, Kinematics, MarkerModel, NUM_ANGLES, NUM_JOINTS,
     NUM_PARAMS, Pose, forward_kinematics, visible_among, visible_markers_among,
@@ -90,6 +90,9 @@ pub struct Tracker {
     /// Running estimate of the marker RMS while tracking, pixels: the
     /// frame's own noise level, against which trouble is judged.
     noise_px: Option<f64>,
+    /// Frames that have taught the noise estimate.
+    #[serde(default)]
+    noise_frames: usize,
     /// Keyframes and factors for learning assumed proportions.
     #[serde(default)]
     learning: proportions::ProportionLearning,
@@ -174,6 +177,7 @@ impl Tracker {
             last_seen: [f64::MIN; NUM_JOINTS],
             last_supported: f64::MIN,
             noise_px: None,
+            noise_frames: 0,
             hidden_tried: [(0, 0); 5],
             search_wait: (0, 0),
             learning: Default::default(),
@@ -269,22 +273,44 @@ impl Tracker {
         let status = self.status_of(&outcome, t);
         self.remember(&outcome, status, t);
         let mut descriptor = self.describe(frame, t, status, &outcome);
-        if status != Status::Lost {
-            descriptor.quality.angle_sd = self.angle_sd(&outcome);
+        if status != Status::Lost
+            && let Some(measured) = self.measured_uncertainty(&outcome)
+        {
+            let sd: [f64; NUM_ANGLES] =
+                std::array::from_fn(|a| measured.covariance[(ANGLES + a, ANGLES + a)].sqrt());
+            // JSON has no NaN or infinity.
+            if self.config.angles.enabled && sd.iter().all(|x| x.is_finite()) {
+                descriptor.quality.angle_sd = Some(PerAngle(sd));
+            }
+            // A point the frame places loosely (along the view ray, or with a
+            // palm seen face-on free to tilt) is as uncertain as its spread.
+            let noise = self
+                .noise_px
+                .unwrap_or(0.0)
+                .max(self.config.status.noise_floor_px);
+            let scale = 1000.0 * noise / self.scratch.fit_config.marker_sigma_px;
+            let reference = self.config.status.confident_point_sd_mm;
+            for (c, sd) in descriptor
+                .quality
+                .confidence
+                .iter_mut()
+                .zip(measured.point_sd)
+            {
+                let sd_mm = sd * scale;
+                if sd_mm.is_finite() {
+                    *c /= 1.0 + (sd_mm / reference).powi(2);
+                }
+            }
         }
         descriptor
     }
 
-    /// Each angle's standard deviation from the frame's markers and
-    /// constraints alone, without the motion term: what the frame itself
-    /// measured. A weak prior ([`AngleSmoothingConfig::unmeasured_sigma`])
-    /// stands for the angles they leave free, which would leave the system
-    /// singular.
-    fn angle_sd(&mut self, outcome: &Outcome) -> Option<PerAngle> {
+    /// How well the frame's markers and constraints alone, without the
+    /// motion term, determine the pose: what the frame itself measured. A
+    /// weak prior ([`AngleSmoothingConfig::unmeasured_sigma`]) stands for
+    /// the parameters they leave free, which would leave the system singular.
+    fn measured_uncertainty(&mut self, outcome: &Outcome) -> Option<Uncertainty> {
         let c = &self.config.angles;
-        if !c.enabled {
-            return None;
-        }
         let weak = Prior {
             pose: outcome.fit.pose,
             sigma: [c.unmeasured_sigma; NUM_PARAMS],
@@ -302,16 +328,12 @@ impl Tracker {
             &mut self.scratch.fit_config.stabilisers.hidden_curl,
             c.hidden_curl,
         );
-        let variance = self.scratch.fitter.posterior_variance(
-            &self.scratch.fit_config,
-            &problem,
-            &outcome.fit.pose,
-        );
+        let measured =
+            self.scratch
+                .fitter
+                .uncertainty(&self.scratch.fit_config, &problem, &outcome.fit.pose);
         self.scratch.fit_config.stabilisers.hidden_curl = fit_curl;
-        let variance = variance?;
-        let sd: [f64; NUM_ANGLES] = std::array::from_fn(|a| variance[ANGLES + a].sqrt());
-        // JSON has no NaN or infinity.
-        sd.iter().all(|x| x.is_finite()).then_some(PerAngle(sd))
+        measured
     }
 
     /// Tracks a marker frame of a sequence (image frames carry no observations
@@ -1010,17 +1032,31 @@ impl Tracker {
         if outcome.targets.count() >= self.config.status.min_markers {
             self.last_supported = t;
         }
-        if status == Status::Tracking && !outcome.troubled {
-            self.last_good = Some(outcome.fit.pose);
+        if status != Status::Lost {
+            // Until it has seen `noise_warmup_frames` frames the estimate is
+            // their plain mean, so that a first frame the model fits
+            // exactly (its own reference joints) does not leave every later
+            // one far above it. Then only tracked frames near it teach it:
+            // a fit that drifts off must not raise the noise it is judged against.
+            let status_config = &self.config.status;
             let rms = outcome.fit.rms_px;
-            let rate = self.config.status.noise_rate;
-            // Only frames near the estimate teach it: a fit that drifts off
-            // must not raise the noise it is judged against.
+            self.noise_frames += 1;
+            let warming = self.noise_frames <= status_config.noise_warmup_frames;
             self.noise_px = match self.noise_px {
                 None => Some(rms),
-                Some(n) if rms < self.config.status.noise_gate * n => Some(n + rate * (rms - n)),
+                Some(n) if warming => Some(n + (rms - n) / self.noise_frames as f64),
+                Some(n)
+                    if status == Status::Tracking
+                        && !outcome.troubled
+                        && rms < status_config.noise_gate * n =>
+                {
+                    Some(n + status_config.noise_rate * (rms - n))
+                }
                 keep => keep,
             };
+        }
+        if status == Status::Tracking && !outcome.troubled {
+            self.last_good = Some(outcome.fit.pose);
             self.learn_proportions(outcome);
         }
         if status == Status::Lost {
