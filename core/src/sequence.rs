@@ -43,11 +43,30 @@ pub struct HandSpec {
     pub dimensions: Option<BTreeMap<String, f64>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reference_joints: Option<Vec<[f64; 3]>>,
+    /// A whole hand model, as `glovetrack calibrate-hand` writes it; the
+    /// other fields except `handedness` must then be absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibrated: Option<HandGeometry>,
 }
 
 impl HandSpec {
     /// The geometry this description stands for.
     pub fn geometry(&self) -> Result<HandGeometry, GeometryError> {
+        if let Some(hand) = &self.calibrated {
+            if self.hand_length.is_some()
+                || self.dimensions.is_some()
+                || self.reference_joints.is_some()
+            {
+                return Err(GeometryError::Degenerate(
+                    "a calibrated hand takes no hand_length, dimensions or reference_joints",
+                ));
+            }
+            hand.validate()?;
+            return Ok(HandGeometry {
+                handedness: self.handedness,
+                ..hand.clone()
+            });
+        }
         let base = match (&self.reference_joints, self.hand_length) {
             (Some(points), _) => HandGeometry::from_reference_joints(points, self.handedness)?,
             (None, Some(length)) => HandGeometry::from_hand_length(length, self.handedness)?,

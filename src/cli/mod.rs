@@ -14,6 +14,7 @@ macro_rules! say {
 
 mod bench;
 mod calibrate;
+mod calibrate_hand;
 mod detect;
 mod eval;
 pub mod loadtest;
@@ -48,6 +49,8 @@ enum Command {
     Loadtest(loadtest::LoadtestArgs),
     /// Detect the glove's markers in one frame; candidates as JSON.
     Detect(detect::DetectArgs),
+    /// The user's hand model from a calibration recording of 3D joints in several poses.
+    CalibrateHand(calibrate_hand::CalibrateHandArgs),
     /// Fit a glove's palette to frames of the real glove under this camera and light.
     CalibrateGlove(calibrate::CalibrateArgs),
 }
@@ -78,6 +81,14 @@ impl From<crate::io::ReadError> for CliError {
     }
 }
 
+/// Reads a JSON file of `T` (objects only), naming the file in errors.
+fn read_json<T: serde::de::DeserializeOwned>(path: &std::path::Path) -> Result<T, CliError> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| CliError::Other(format!("{}: {e}", path.display())))?;
+    glovetrack_core::sequence::parse_json(&text)
+        .map_err(|e| CliError::Input(format!("{}: {e}", path.display())))
+}
+
 /// Writes one line to stdout (see `say!`).
 fn print_line(line: std::fmt::Arguments) -> Result<(), CliError> {
     use std::io::Write;
@@ -98,6 +109,7 @@ pub fn main() -> ExitCode {
         Command::Loadtest(a) => loadtest::run(a),
         Command::Detect(a) => detect::run(a),
         Command::CalibrateGlove(a) => calibrate::run(a),
+        Command::CalibrateHand(a) => calibrate_hand::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

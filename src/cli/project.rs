@@ -23,6 +23,9 @@ pub struct ProjectArgs {
     /// Give the tracker only the hand length measured in the reference frame.
     #[arg(long)]
     pub length_only: bool,
+    /// The sequence's hand from this file instead (as `calibrate-hand` writes it).
+    #[arg(long)]
+    pub hand: Option<PathBuf>,
     /// Keep frames from this index on.
     #[arg(long, default_value_t = 0)]
     pub first: usize,
@@ -38,10 +41,7 @@ pub struct ProjectArgs {
 }
 
 pub fn run(args: ProjectArgs) -> Result<(), CliError> {
-    let text = std::fs::read_to_string(&args.recording)
-        .map_err(|e| CliError::Other(format!("{}: {e}", args.recording.display())))?;
-    let recording: JointRecording = glovetrack_core::sequence::parse_json(&text)
-        .map_err(|e| CliError::Input(format!("{}: {e}", args.recording.display())))?;
+    let recording: JointRecording = super::read_json(&args.recording)?;
     let options = ProjectionOptions {
         occlusion: !args.all_visible,
         noise_px: args.noise,
@@ -63,6 +63,12 @@ pub fn run(args: ProjectArgs) -> Result<(), CliError> {
             args.first,
             seq.frames.len()
         )));
+    }
+    if let Some(path) = &args.hand {
+        let hand: glovetrack_core::sequence::HandSpec = super::read_json(path)?;
+        hand.geometry()
+            .map_err(|e| CliError::Input(format!("{}: {e}", path.display())))?;
+        seq.hand = hand;
     }
     seq.frames.truncate(end);
     seq.frames.drain(..args.first);

@@ -477,6 +477,56 @@ impl HandGeometry {
         Ok(hand)
     }
 
+    /// Checks a hand read from JSON: finite, bones of 2 mm to 20 cm, knuckles
+    /// within 30 cm of the wrist, rotations that are rotations, ranges in order.
+    pub fn validate(&self) -> Result<(), GeometryError> {
+        let finite = |m: &Matrix3<f64>| m.iter().all(|c| c.is_finite());
+        let rotation = |m: &Matrix3<f64>| {
+            finite(m)
+                && (m.transpose() * m - Matrix3::identity()).amax() < 1e-6
+                && m.determinant() > 0.0
+        };
+        if self
+            .palm
+            .iter()
+            .any(|p| !p.iter().all(|c| c.is_finite()) || p.norm() > 0.3)
+        {
+            return Err(GeometryError::Degenerate(
+                "a knuckle is not a point within 30 cm of the wrist",
+            ));
+        }
+        if self
+            .bones
+            .iter()
+            .flatten()
+            .any(|b| !(0.002..=0.2).contains(b))
+        {
+            return Err(GeometryError::Degenerate(
+                "a bone is not between 2 mm and 20 cm",
+            ));
+        }
+        if !self
+            .chain_frames
+            .iter()
+            .chain(self.joint_frames.iter().flatten())
+            .all(rotation)
+        {
+            return Err(GeometryError::Degenerate(
+                "a chain or joint frame is not a rotation",
+            ));
+        }
+        if self
+            .limits
+            .iter()
+            .any(|l| !(l[0].is_finite() && l[1].is_finite() && l[0] <= l[1]))
+        {
+            return Err(GeometryError::Degenerate(
+                "a range is not [lo, hi] with lo <= hi",
+            ));
+        }
+        Ok(())
+    }
+
     /// This hand with its palm stretched by `factors[0]` along the hand
     /// (wrist to knuckles) and `factors[1]` across, and bone `c·3 + k` by
     /// `factors[2 + c·3 + k]`, then scaled back to this hand's length: the

@@ -402,9 +402,6 @@ pub struct StatusConfig {
     pub noise_rate: f64,
     /// Frames whose RMS exceeds the estimate by this factor do not update it.
     pub noise_gate: f64,
-    /// The first this many frames (not lost) set the noise estimate as
-    /// their plain mean, whatever their status; the gate applies after.
-    pub noise_warmup_frames: usize,
     /// Take the fit's marker noise from the running estimate (`None`: the
     /// fit configuration's fixed value).
     pub adaptive_sigma: Option<AdaptiveSigma>,
@@ -482,7 +479,6 @@ impl Default for StatusConfig {
             noise_floor_px: 0.5,
             noise_rate: 0.03,
             noise_gate: 1.5,
-            noise_warmup_frames: 3,
             adaptive_sigma: Some(AdaptiveSigma::default()),
             recovery_margin: 0.2,
             max_search_wait: 4,

@@ -90,9 +90,6 @@ pub struct Tracker {
     /// Running estimate of the marker RMS while tracking, pixels: the
     /// frame's own noise level, against which trouble is judged.
     noise_px: Option<f64>,
-    /// Frames that have taught the noise estimate.
-    #[serde(default)]
-    noise_frames: usize,
     /// Keyframes and factors for learning assumed proportions.
     #[serde(default)]
     learning: proportions::ProportionLearning,
@@ -177,7 +174,6 @@ impl Tracker {
             last_seen: [f64::MIN; NUM_JOINTS],
             last_supported: f64::MIN,
             noise_px: None,
-            noise_frames: 0,
             hidden_tried: [(0, 0); 5],
             search_wait: (0, 0),
             learning: Default::default(),
@@ -1032,31 +1028,17 @@ impl Tracker {
         if outcome.targets.count() >= self.config.status.min_markers {
             self.last_supported = t;
         }
-        if status != Status::Lost {
-            // Until it has seen `noise_warmup_frames` frames the estimate is
-            // their plain mean, so that a first frame the model fits
-            // exactly (its own reference joints) does not leave every later
-            // one far above it. Then only tracked frames near it teach it:
-            // a fit that drifts off must not raise the noise it is judged against.
-            let status_config = &self.config.status;
-            let rms = outcome.fit.rms_px;
-            self.noise_frames += 1;
-            let warming = self.noise_frames <= status_config.noise_warmup_frames;
-            self.noise_px = match self.noise_px {
-                None => Some(rms),
-                Some(n) if warming => Some(n + (rms - n) / self.noise_frames as f64),
-                Some(n)
-                    if status == Status::Tracking
-                        && !outcome.troubled
-                        && rms < status_config.noise_gate * n =>
-                {
-                    Some(n + status_config.noise_rate * (rms - n))
-                }
-                keep => keep,
-            };
-        }
         if status == Status::Tracking && !outcome.troubled {
             self.last_good = Some(outcome.fit.pose);
+            let rms = outcome.fit.rms_px;
+            let rate = self.config.status.noise_rate;
+            // Only frames near the estimate teach it: a fit that drifts off
+            // must not raise the noise it is judged against.
+            self.noise_px = match self.noise_px {
+                None => Some(rms),
+                Some(n) if rms < self.config.status.noise_gate * n => Some(n + rate * (rms - n)),
+                keep => keep,
+            };
             self.learn_proportions(outcome);
         }
         if status == Status::Lost {
