@@ -551,3 +551,77 @@ fn an_unknown_marker_type_is_a_one_line_input_error() {
     assert!(err.contains("knuckle") && err.contains("markers"), "{err}");
     assert_eq!(err.trim_end().lines().count(), 1, "{err}");
 }
+
+#[test]
+fn recorded_joints_become_a_scored_sequence_and_a_calibrated_hand_and_bad_ones_a_one_line_error() {
+    let dir = tempfile::tempdir().unwrap();
+    // A recording made of a synthetic sequence's truth joints.
+    let seq_path = synth(dir.path(), "seq.json", &["--proportion-jitter", "0.05"]);
+    let seq: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&seq_path).unwrap()).unwrap();
+    let frames: Vec<serde_json::Value> = seq["frames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f["truth"]["joints"].clone())
+        .collect();
+    let recording = serde_json::json!({"camera": seq["camera"], "fps": 30.0, "frames": frames});
+    let rec = dir.path().join("recording.json");
+    std::fs::write(&rec, recording.to_string()).unwrap();
+    let (hand, projected) = (
+        dir.path().join("hand.json"),
+        dir.path().join("projected.json"),
+    );
+    let out = glovetrack(&[
+        "calibrate-hand",
+        rec.to_str().unwrap(),
+        "-o",
+        hand.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let args = [
+        "project-joints",
+        rec.to_str().unwrap(),
+        "--all-visible",
+        "--hand",
+    ];
+    let out = glovetrack(
+        &[
+            &args[..],
+            &[hand.to_str().unwrap(), "-o", projected.to_str().unwrap()],
+        ]
+        .concat(),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = glovetrack(&["eval", projected.to_str().unwrap(), "--causal", "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report["frames_with_params"], 0);
+    let mpjpe = report["mpjpe_mm"].as_f64().unwrap();
+    assert!(mpjpe < 5.0, "{mpjpe} mm");
+    // A frame of 20 points is a one-line input error.
+    let mut bad = recording.clone();
+    bad["frames"][3].as_array_mut().unwrap().pop();
+    std::fs::write(&rec, bad.to_string()).unwrap();
+    let out = glovetrack(&[
+        "project-joints",
+        rec.to_str().unwrap(),
+        "-o",
+        projected.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("frame 3") && err.lines().count() == 1, "{err}");
+}
