@@ -7,18 +7,14 @@ use glovetrack_core::HandGeometry;
 use glovetrack_core::sequence::HandSpec;
 use glovetrack_core::synth::JointRecording;
 
-use super::CliError;
+use super::{CliError, FrameRange};
 
 #[derive(clap::Args, Debug)]
 pub struct CalibrateHandArgs {
     /// A joint recording (as `project-joints` reads): `{camera, handedness?, fps, frames}`.
     pub recording: PathBuf,
-    /// Use frames from this index on.
-    #[arg(long, default_value_t = 0)]
-    pub first: usize,
-    /// Use at most this many frames.
-    #[arg(long)]
-    pub count: Option<usize>,
+    #[command(flatten)]
+    frames: FrameRange,
     /// Where to write the hand: a sequence's `hand` object, `{handedness, calibrated}`.
     #[arg(short = 'o', long = "output")]
     pub output: PathBuf,
@@ -26,18 +22,8 @@ pub struct CalibrateHandArgs {
 
 pub fn run(args: CalibrateHandArgs) -> Result<(), CliError> {
     let recording: JointRecording = super::read_json(&args.recording)?;
-    let end = args.count.map_or(recording.frames.len(), |n| {
-        (args.first + n).min(recording.frames.len())
-    });
-    let frames = recording.frames.get(args.first..end).unwrap_or_default();
-    if frames.is_empty() {
-        return Err(CliError::Input(format!(
-            "{}: no frames from {} on",
-            args.recording.display(),
-            args.first
-        )));
-    }
-    let hand = HandGeometry::calibrate(frames, recording.handedness)
+    let keep = args.frames.of(recording.frames.len())?;
+    let hand = HandGeometry::calibrate(&recording.frames[keep], recording.handedness)
         .map_err(|e| CliError::Input(format!("{}: {e}", args.recording.display())))?;
     let spec = HandSpec {
         handedness: recording.handedness,

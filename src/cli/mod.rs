@@ -89,6 +89,33 @@ fn read_json<T: serde::de::DeserializeOwned>(path: &std::path::Path) -> Result<T
         .map_err(|e| CliError::Input(format!("{}: {e}", path.display())))
 }
 
+/// Which frames of a recording a command takes: `--first N --count M`.
+#[derive(clap::Args, Debug)]
+struct FrameRange {
+    /// Take frames from this index on.
+    #[arg(long, default_value_t = 0)]
+    first: usize,
+    /// Take at most this many frames.
+    #[arg(long)]
+    count: Option<usize>,
+}
+
+impl FrameRange {
+    /// The indices kept of `len` frames; an input error when none is.
+    fn of(&self, len: usize) -> Result<std::ops::Range<usize>, CliError> {
+        let end = self
+            .count
+            .map_or(len, |n| self.first.saturating_add(n).min(len));
+        if self.first >= end {
+            return Err(CliError::Input(format!(
+                "--first {} leaves no frame of {len}",
+                self.first
+            )));
+        }
+        Ok(self.first..end)
+    }
+}
+
 /// Writes one line to stdout (see `say!`).
 fn print_line(line: std::fmt::Arguments) -> Result<(), CliError> {
     use std::io::Write;

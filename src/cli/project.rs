@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use glovetrack_core::synth::{self, HandGiven, JointRecording, ProjectionOptions};
 
-use super::CliError;
+use super::{CliError, FrameRange};
 
 #[derive(clap::Args, Debug)]
 pub struct ProjectArgs {
@@ -24,14 +24,10 @@ pub struct ProjectArgs {
     #[arg(long)]
     pub length_only: bool,
     /// The sequence's hand from this file instead (as `calibrate-hand` writes it).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "length_only")]
     pub hand: Option<PathBuf>,
-    /// Keep frames from this index on.
-    #[arg(long, default_value_t = 0)]
-    pub first: usize,
-    /// Keep at most this many frames.
-    #[arg(long)]
-    pub count: Option<usize>,
+    #[command(flatten)]
+    frames: FrameRange,
     /// Seed of the noise.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -54,24 +50,15 @@ pub fn run(args: ProjectArgs) -> Result<(), CliError> {
     };
     let mut seq = synth::project_recording(&recording, &options)
         .map_err(|e| CliError::Input(format!("{}: {e}", args.recording.display())))?;
-    let end = args
-        .count
-        .map_or(seq.frames.len(), |n| (args.first + n).min(seq.frames.len()));
-    if args.first >= end {
-        return Err(CliError::Input(format!(
-            "--first {} leaves no frame of {}",
-            args.first,
-            seq.frames.len()
-        )));
-    }
+    let keep = args.frames.of(seq.frames.len())?;
     if let Some(path) = &args.hand {
         let hand: glovetrack_core::sequence::HandSpec = super::read_json(path)?;
         hand.geometry()
             .map_err(|e| CliError::Input(format!("{}: {e}", path.display())))?;
         seq.hand = hand;
     }
-    seq.frames.truncate(end);
-    seq.frames.drain(..args.first);
+    seq.frames.truncate(keep.end);
+    seq.frames.drain(..keep.start);
     crate::io::write_sequence(&args.output, &seq)?;
     Ok(())
 }

@@ -20,8 +20,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::camera::Camera;
 use crate::model::{
-    ANGLES, HandGeometry, Kinematics, MarkerModel, NUM_JOINTS, NUM_PARAMS, Pose, PoseDelta,
-    SPARSE_COLUMNS,
+    HandGeometry, Kinematics, MarkerModel, NUM_JOINTS, NUM_PARAMS, Pose, PoseDelta,
 };
 
 /// Normal-equation matrix of the full problem.
@@ -154,15 +153,6 @@ pub struct FitResult {
     pub residual_px: [f64; NUM_JOINTS],
     /// Root-mean-square of `residual_px` over the targets, pixels.
     pub rms_px: f64,
-}
-
-/// What [`Fitter::uncertainty`] finds.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Uncertainty {
-    /// Posterior covariance of the 26 tangent-space parameters.
-    pub covariance: Hessian,
-    /// Each joint's 3D standard deviation (root of its covariance's trace), metres.
-    pub point_sd: [f64; NUM_JOINTS],
 }
 
 /// Reusable workspace for fits: kinematics and two sets of normal equations
@@ -299,44 +289,6 @@ impl Fitter {
     ) -> Option<[f64; NUM_PARAMS]> {
         let (hess, _) = self.normal_equations(config, problem, pose);
         Some(inverse_diagonal(&hess.cholesky()?.unpack()))
-    }
-
-    /// How well the problem's residuals determine the pose at `pose`: the
-    /// posterior covariance (JᵀJ)⁻¹ and each joint's 3D standard deviation
-    /// under it, in the units the residuals assume (scale by the marker noise
-    /// over `marker_sigma_px`). `None` where the system is singular.
-    pub fn uncertainty(
-        &mut self,
-        config: &FitConfig,
-        problem: &Problem,
-        pose: &Pose,
-    ) -> Option<Uncertainty> {
-        let (hess, _) = self.normal_equations(config, problem, pose);
-        let covariance = hess.cholesky()?.inverse();
-        let kin = &self.kin;
-        let point_sd = std::array::from_fn(|j| {
-            // A joint moves with the 6 global parameters and its chain's 4:
-            // its variance is trace(J·C·Jᵀ) over that 10×10 block of C.
-            let (jac, chain) = kin.point_jacobian(j);
-            let column = |k: usize| match chain {
-                _ if k < 6 => Some(k),
-                Some(c) => Some(ANGLES + 4 * c + k - 6),
-                None => None,
-            };
-            let mut block = SMatrix::<f64, SPARSE_COLUMNS, SPARSE_COLUMNS>::zeros();
-            for a in 0..SPARSE_COLUMNS {
-                for b in 0..SPARSE_COLUMNS {
-                    if let (Some(ca), Some(cb)) = (column(a), column(b)) {
-                        block[(a, b)] = covariance[(ca, cb)];
-                    }
-                }
-            }
-            (jac * block * jac.transpose()).trace().max(0.0).sqrt()
-        });
-        Some(Uncertainty {
-            covariance,
-            point_sd,
-        })
     }
 
     /// The kinematics of the last evaluated pose.

@@ -650,6 +650,27 @@ impl HandGeometry {
     }
 }
 
+/// A hand whose MCP hinges tilt, whose later hinges twist and whose bones
+/// deviate and bend a little at rest, as real ones do (for tests).
+#[cfg(test)]
+pub(crate) fn crooked_hand(rng: &mut impl rand::Rng, handedness: Handedness) -> HandGeometry {
+    let mut hand =
+        HandGeometry::from_hand_length(rng.random_range(0.15..0.21), handedness).unwrap();
+    for c in 0..5 {
+        let tilt = Rotation3::from_euler_angles(rng.random_range(-0.4..0.4), 0.0, 0.0);
+        hand.chain_frames[c] *= tilt.matrix();
+        for q in hand.joint_frames[c].iter_mut() {
+            *q = *Rotation3::from_euler_angles(
+                rng.random_range(-0.5..0.5),
+                rng.random_range(-0.1..0.1),
+                rng.random_range(-0.1..0.1),
+            )
+            .matrix();
+        }
+    }
+    hand
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -685,25 +706,6 @@ mod tests {
                 }
             }
         }
-    }
-
-    /// A hand whose hinges twist and whose bones deviate, as real ones do.
-    fn crooked_hand(rng: &mut impl rand::Rng, handedness: Handedness) -> HandGeometry {
-        let mut hand =
-            HandGeometry::from_hand_length(rng.random_range(0.15..0.21), handedness).unwrap();
-        for c in 0..5 {
-            let tilt = Rotation3::from_euler_angles(rng.random_range(-0.4..0.4), 0.0, 0.0);
-            hand.chain_frames[c] *= tilt.matrix();
-            for k in 0..2 {
-                let q = Rotation3::from_euler_angles(
-                    rng.random_range(-0.5..0.5),
-                    rng.random_range(-0.1..0.1),
-                    0.0,
-                );
-                hand.joint_frames[c][k] = *q.matrix();
-            }
-        }
-        hand
     }
 
     #[test]
@@ -856,6 +858,40 @@ mod tests {
         assert!(HandGeometry::calibrate(&with_bad, Handedness::Left).is_ok());
         assert!(matches!(
             HandGeometry::calibrate(&[vec![[0.0; 3]; 21]], Handedness::Left),
+            Err(GeometryError::Degenerate(_))
+        ));
+    }
+
+    #[test]
+    fn a_calibrated_hand_is_taken_whole_and_a_broken_or_mixed_one_is_refused() {
+        use crate::sequence::HandSpec;
+        let hand = HandGeometry::default();
+        let spec = HandSpec {
+            handedness: Handedness::Left,
+            calibrated: Some(hand.clone()),
+            ..HandSpec::default()
+        };
+        let taken = spec.geometry().unwrap();
+        assert_eq!(taken.handedness, Handedness::Left);
+        assert_eq!(taken.joint_frames, hand.joint_frames);
+        let mixed = HandSpec {
+            hand_length: Some(0.2),
+            ..spec.clone()
+        };
+        assert!(matches!(
+            mixed.geometry(),
+            Err(GeometryError::Degenerate(_))
+        ));
+        let mut stretched = hand.clone();
+        stretched.joint_frames[2][1] *= 1.1;
+        assert!(matches!(
+            stretched.validate(),
+            Err(GeometryError::Degenerate(_))
+        ));
+        let mut reversed = hand;
+        reversed.limits[3] = [1.0, 0.0];
+        assert!(matches!(
+            reversed.validate(),
             Err(GeometryError::Degenerate(_))
         ));
     }

@@ -229,27 +229,12 @@ mod tests {
             } else {
                 Handedness::Left
             };
-            let mut hand =
-                HandGeometry::from_hand_length(rng.random_range(0.14..0.22), handedness).unwrap();
-            if trial % 3 > 0 {
-                // Hinges that twist and bones that deviate (a real hand's).
-                for c in 0..5 {
-                    let roll = nalgebra::Rotation3::from_euler_angles(
-                        rng.random_range(-0.5..0.5),
-                        0.0,
-                        0.0,
-                    );
-                    hand.chain_frames[c] *= roll.matrix();
-                    for q in hand.joint_frames[c].iter_mut() {
-                        *q = *nalgebra::Rotation3::from_euler_angles(
-                            rng.random_range(-0.6..0.6),
-                            rng.random_range(-0.2..0.2),
-                            rng.random_range(-0.1..0.1),
-                        )
-                        .matrix();
-                    }
-                }
-            }
+            // Two trials in three with a real hand's crooked hinges.
+            let hand = if trial % 3 > 0 {
+                super::super::geometry::crooked_hand(&mut rng, handedness)
+            } else {
+                HandGeometry::from_hand_length(rng.random_range(0.14..0.22), handedness).unwrap()
+            };
             let pose = random_pose(&mut rng, &hand);
             kin.update(&hand, &pose);
             for j in 0..NUM_JOINTS {

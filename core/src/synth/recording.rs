@@ -78,6 +78,12 @@ pub fn project_recording(
             format!("must be between 1 and 10000, got {}", recording.fps),
         ));
     }
+    if !(options.noise_px.is_finite() && (0.0..=100.0).contains(&options.noise_px)) {
+        return Err(invalid(
+            "noise_px",
+            format!("must be between 0 and 100, got {}", options.noise_px),
+        ));
+    }
     if recording.frames.is_empty() {
         return Err(invalid("frames", "must hold at least one frame".into()));
     }
@@ -245,7 +251,7 @@ mod tests {
     }
 
     #[test]
-    fn a_frame_of_twenty_points_or_a_missing_reference_frame_is_refused() {
+    fn a_frame_of_twenty_points_a_missing_reference_frame_or_nan_noise_is_refused() {
         let mut rec = recording(2);
         let err = project_recording(
             &rec,
@@ -256,6 +262,12 @@ mod tests {
         )
         .unwrap_err();
         assert!(err.to_string().contains("frame 5"), "{err}");
+        let noisy = ProjectionOptions {
+            noise_px: f64::NAN,
+            ..ProjectionOptions::default()
+        };
+        let err = project_recording(&rec, &noisy).unwrap_err();
+        assert!(err.to_string().contains("noise_px"), "{err}");
         rec.frames[1].pop();
         let err = project_recording(&rec, &ProjectionOptions::default()).unwrap_err();
         assert!(err.to_string().contains("frame 1"), "{err}");

@@ -434,9 +434,6 @@ pub struct StatusConfig {
     pub rejected_share: f64,
     /// Marker RMS up to this is `tracking`.
     pub uncertain_rms_mm: f64,
-    /// A point whose 3D standard deviation, as the frame's markers alone
-    /// place it, is this many millimetres has its confidence halved.
-    pub confident_point_sd_mm: f64,
     /// So is an RMS up to this many times the running noise estimate: a
     /// fit its refits left that far above the frame's noise explains the
     /// markers no better than a wrong pose would, and its velocity is
@@ -485,7 +482,6 @@ impl Default for StatusConfig {
             unanchored_depth_jump: 0.1,
             rejected_share: 0.25,
             uncertain_rms_mm: 7.0,
-            confident_point_sd_mm: 10.0,
             uncertain_noise_ratio: 4.0,
             ring_size_tolerance: 0.12,
             ring_size_min_rings: 3,

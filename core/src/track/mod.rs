@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::camera::Camera;
 use crate::descriptor::{Descriptor, Params, PerAngle, Quality, Status};
-use crate::fit::{ALL_ACTIVE, FitConfig, FitResult, Fitter, Prior, Problem, Targets, Uncertainty};
+use crate::fit::{ALL_ACTIVE, FitConfig, FitResult, Fitter, Prior, Problem, Targets};
 use crate::model::{
     ANGLES, Finger, HandGeometry, Joint, Kinematics, MarkerModel, NUM_ANGLES, NUM_JOINTS,
     NUM_PARAMS, Pose, forward_kinematics, visible_among, visible_markers_among,
@@ -269,44 +269,22 @@ impl Tracker {
         let status = self.status_of(&outcome, t);
         self.remember(&outcome, status, t);
         let mut descriptor = self.describe(frame, t, status, &outcome);
-        if status != Status::Lost
-            && let Some(measured) = self.measured_uncertainty(&outcome)
-        {
-            let sd: [f64; NUM_ANGLES] =
-                std::array::from_fn(|a| measured.covariance[(ANGLES + a, ANGLES + a)].sqrt());
-            // JSON has no NaN or infinity.
-            if self.config.angles.enabled && sd.iter().all(|x| x.is_finite()) {
-                descriptor.quality.angle_sd = Some(PerAngle(sd));
-            }
-            // A point the frame places loosely (along the view ray, or with a
-            // palm seen face-on free to tilt) is as uncertain as its spread.
-            let noise = self
-                .noise_px
-                .unwrap_or(0.0)
-                .max(self.config.status.noise_floor_px);
-            let scale = 1000.0 * noise / self.scratch.fit_config.marker_sigma_px;
-            let reference = self.config.status.confident_point_sd_mm;
-            for (c, sd) in descriptor
-                .quality
-                .confidence
-                .iter_mut()
-                .zip(measured.point_sd)
-            {
-                let sd_mm = sd * scale;
-                if sd_mm.is_finite() {
-                    *c /= 1.0 + (sd_mm / reference).powi(2);
-                }
-            }
+        if status != Status::Lost {
+            descriptor.quality.angle_sd = self.angle_sd(&outcome);
         }
         descriptor
     }
 
-    /// How well the frame's markers and constraints alone, without the
-    /// motion term, determine the pose: what the frame itself measured. A
-    /// weak prior ([`AngleSmoothingConfig::unmeasured_sigma`]) stands for
-    /// the parameters they leave free, which would leave the system singular.
-    fn measured_uncertainty(&mut self, outcome: &Outcome) -> Option<Uncertainty> {
+    /// Each angle's standard deviation from the frame's markers and
+    /// constraints alone, without the motion term: what the frame itself
+    /// measured. A weak prior ([`AngleSmoothingConfig::unmeasured_sigma`])
+    /// stands for the angles they leave free, which would leave the system
+    /// singular.
+    fn angle_sd(&mut self, outcome: &Outcome) -> Option<PerAngle> {
         let c = &self.config.angles;
+        if !c.enabled {
+            return None;
+        }
         let weak = Prior {
             pose: outcome.fit.pose,
             sigma: [c.unmeasured_sigma; NUM_PARAMS],
@@ -324,12 +302,16 @@ impl Tracker {
             &mut self.scratch.fit_config.stabilisers.hidden_curl,
             c.hidden_curl,
         );
-        let measured =
-            self.scratch
-                .fitter
-                .uncertainty(&self.scratch.fit_config, &problem, &outcome.fit.pose);
+        let variance = self.scratch.fitter.posterior_variance(
+            &self.scratch.fit_config,
+            &problem,
+            &outcome.fit.pose,
+        );
         self.scratch.fit_config.stabilisers.hidden_curl = fit_curl;
-        measured
+        let variance = variance?;
+        let sd: [f64; NUM_ANGLES] = std::array::from_fn(|a| variance[ANGLES + a].sqrt());
+        // JSON has no NaN or infinity.
+        sd.iter().all(|x| x.is_finite()).then_some(PerAngle(sd))
     }
 
     /// Tracks a marker frame of a sequence (image frames carry no observations
