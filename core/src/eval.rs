@@ -23,7 +23,8 @@ pub struct Evaluation {
     position: f64,
     orientation: f64,
     angles: [f64; NUM_ANGLES],
-    iterations: u64,
+    /// LM iterations of each frame.
+    iterations: Vec<u32>,
 }
 
 /// The summary of an [`Evaluation`]. Distances in millimetres, angles in
@@ -58,6 +59,10 @@ pub struct EvalReport {
     /// Mean over all angles, degrees.
     pub mean_angle_error_deg: f64,
     pub iterations_per_frame: f64,
+    /// Median, 99th percentile and largest of the LM iterations one frame spent.
+    pub iterations_p50: u32,
+    pub iterations_p99: u32,
+    pub iterations_max: u32,
 }
 
 impl Evaluation {
@@ -66,7 +71,7 @@ impl Evaluation {
         self.frames += 1;
         self.lost += usize::from(d.status == Status::Lost);
         self.uncertain += usize::from(d.status == Status::Uncertain);
-        self.iterations += u64::from(d.quality.iterations);
+        self.iterations.push(d.quality.iterations);
         let dist = |a: [f64; 3], b: [f64; 3]| {
             ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
         };
@@ -113,7 +118,7 @@ impl Evaluation {
         for i in 0..NUM_ANGLES {
             self.angles[i] += other.angles[i];
         }
-        self.iterations += other.iterations;
+        self.iterations.extend_from_slice(&other.iterations);
     }
 
     /// The summary so far.
@@ -123,9 +128,9 @@ impl Evaluation {
         let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
         let mut sorted = self.mpjpe.clone();
         sorted.sort_by(f64::total_cmp);
-        let p95 = sorted
-            .get(((sorted.len() as f64 * 0.95) as usize).min(sorted.len().saturating_sub(1)))
-            .copied();
+        let p95 = percentile(&sorted, 0.95);
+        let mut iterations = self.iterations.clone();
+        iterations.sort_unstable();
         let angle_error_deg: Vec<(String, f64)> = ANGLE_NAMES
             .iter()
             .zip(self.angles.iter())
@@ -155,9 +160,19 @@ impl Evaluation {
             mean_angle_error_deg: angle_error_deg.iter().map(|(_, e)| e).sum::<f64>()
                 / NUM_ANGLES as f64,
             angle_error_deg,
-            iterations_per_frame: self.iterations as f64 / n,
+            iterations_per_frame: self.iterations.iter().map(|&i| u64::from(i)).sum::<u64>() as f64
+                / n,
+            iterations_p50: percentile(&iterations, 0.5).unwrap_or(0),
+            iterations_p99: percentile(&iterations, 0.99).unwrap_or(0),
+            iterations_max: iterations.last().copied().unwrap_or(0),
         }
     }
+}
+
+/// The value below which a share `q` of the `sorted` values lie (nearest rank).
+fn percentile<T: Copy>(sorted: &[T], q: f64) -> Option<T> {
+    let i = ((sorted.len() as f64 * q) as usize).min(sorted.len().saturating_sub(1));
+    sorted.get(i).copied()
 }
 
 /// Spearman's rank correlation of two equally long samples (ties share

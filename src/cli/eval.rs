@@ -88,7 +88,7 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
 
 fn summary(r: &EvalReport) -> String {
     format!(
-        "frames {}  MPJPE {:.2} mm (p95 {:.2})  wrist-relative {:.2} mm  position {:.2} cm  orientation {:.2}°  angles {:.2}°  lost {:.2} %  uncertain {:.2} %  iterations/frame {:.1}",
+        "frames {}  MPJPE {:.2} mm (p95 {:.2})  wrist-relative {:.2} mm  position {:.2} cm  orientation {:.2}°  angles {:.2}°  lost {:.2} %  uncertain {:.2} %  iterations/frame {:.1} (p50 {}, p99 {}, max {})",
         r.frames,
         r.mpjpe_mm,
         r.mpjpe_p95_mm,
@@ -98,7 +98,10 @@ fn summary(r: &EvalReport) -> String {
         r.mean_angle_error_deg,
         100.0 * r.lost_share,
         100.0 * r.uncertain_share,
-        r.iterations_per_frame
+        r.iterations_per_frame,
+        r.iterations_p50,
+        r.iterations_p99,
+        r.iterations_max
     )
 }
 

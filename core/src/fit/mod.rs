@@ -157,11 +157,16 @@ pub struct FitResult {
 
 /// Reusable workspace for fits: kinematics and two sets of normal equations
 /// (the current point's and a candidate's), so an iteration never allocates.
+/// It also keeps the iteration budget its fits draw from.
 #[derive(Clone, Debug)]
 pub struct Fitter {
     kin: Kinematics,
     hess: [Hessian; 2],
     grad: [Gradient; 2],
+    /// Iterations its fits may take between them (`None`: no limit).
+    budget: Option<u32>,
+    /// Iterations taken since the budget was set.
+    spent: u32,
 }
 
 impl Default for Fitter {
@@ -170,14 +175,47 @@ impl Default for Fitter {
             kin: Kinematics::default(),
             hess: [Hessian::zeros(); 2],
             grad: [Gradient::zeros(); 2],
+            budget: None,
+            spent: 0,
         }
     }
 }
 
 impl Fitter {
-    /// Minimises the cost from `start`, changing only the active parameters.
+    /// Caps the iterations of all fits from now on at `iterations` between
+    /// them (`None`: no cap; each fit keeps its own `max_iterations`), and
+    /// starts counting them afresh.
+    pub fn set_budget(&mut self, iterations: Option<u32>) {
+        self.budget = iterations;
+        self.spent = 0;
+    }
+
+    /// Iterations taken since the budget was set.
+    pub fn spent(&self) -> u32 {
+        self.spent
+    }
+
+    /// Whether a fit may still take an iteration.
+    pub fn has_budget(&self) -> bool {
+        self.budget.is_none_or(|b| self.spent < b)
+    }
+
+    /// Runs `work` outside the budget, neither limited nor counted.
+    pub fn unbudgeted<R>(&mut self, work: impl FnOnce(&mut Fitter) -> R) -> R {
+        let (budget, spent) = (self.budget.take(), self.spent);
+        let out = work(self);
+        (self.budget, self.spent) = (budget, spent);
+        out
+    }
+
+    /// Minimises the cost from `start`, changing only the active parameters,
+    /// within `config.max_iterations` and what is left of the budget.
     pub fn fit(&mut self, config: &FitConfig, problem: &Problem, start: &Pose) -> FitResult {
-        let Fitter { kin, hess, grad } = self;
+        let left = self.budget.map_or(u32::MAX, |b| b.saturating_sub(self.spent));
+        let cap = config.max_iterations.min(left);
+        let Fitter {
+            kin, hess, grad, ..
+        } = self;
         let [hess, hess_new] = hess;
         let [grad, grad_new] = grad;
         let mut pose = *start;
@@ -188,7 +226,7 @@ impl Fitter {
         let mut nu = 2.0;
         let mut iterations = 0;
         let mut stop = Stop::IterationCap;
-        while iterations < config.max_iterations {
+        while iterations < cap {
             if grad.amax() < config.gradient_tolerance {
                 stop = Stop::SmallGradient;
                 break;
@@ -233,6 +271,7 @@ impl Fitter {
                 nu *= 2.0;
             }
         }
+        self.spent += iterations;
         let (residual_px, rms_px) = self.residuals_px(problem, &pose);
         FitResult {
             pose,

@@ -15,6 +15,27 @@ pub struct TrackerConfig {
     pub proportions: ProportionsConfig,
     pub depth: DepthSmoothingConfig,
     pub angles: AngleSmoothingConfig,
+    pub budget: BudgetConfig,
+}
+
+/// What one frame may cost (SPEC §5.7). Every fit of a frame — the fit
+/// itself, reassignments, tentative fits, refits and searches — draws its
+/// Levenberg–Marquardt iterations from one budget; what it cannot pay for
+/// waits for a later frame, so one hard frame cannot stall the frames of
+/// the other sessions on its worker.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct BudgetConfig {
+    /// Iterations one frame may take in all; `null` for no limit.
+    pub iterations_per_frame: Option<u32>,
+}
+
+impl Default for BudgetConfig {
+    fn default() -> Self {
+        BudgetConfig {
+            iterations_per_frame: None,
+        }
+    }
 }
 
 /// Zero-lag smoothing of the hand's depth over a recording

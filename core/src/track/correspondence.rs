@@ -527,7 +527,7 @@ impl Tracker {
         let mut costs = [f64::INFINITY; RANKED];
         let mut fits = 0;
         for (r, (assignment, score)) in ranking.entries[..ranking.count].iter().enumerate() {
-            if r > 0 && !thorough && score.sqrt() >= limit {
+            if r > 0 && (!thorough && score.sqrt() >= limit || !self.can_fit()) {
                 break;
             }
             self.scratch.finger_choices[f.index()].assignment = *assignment;
@@ -650,14 +650,15 @@ impl Tracker {
             camera,
             ..
         } = self;
-        let Some(mut fit) = start::fit_from_scratch(
+        // Only a search this frame can pay for in full: a finger's
+        // candidates sorted afresh hold for this frame alone.
+        let Some(mut fit) = start::Search::default().advance(
             &mut scratch.fitter,
             &scratch.fit_config,
             hand,
             marker_model,
             camera,
             &targets,
-            &mut outcome.iterations,
         ) else {
             self.restore_finger_choices(&kept);
             return;
@@ -666,13 +667,11 @@ impl Tracker {
         let again = self.choose(Some(&self.project_all(&fit.pose)));
         if again != targets {
             fit = self.fit(&again, None, &fit.pose);
-            outcome.iterations += fit.iterations;
             outcome.refits += 1;
             targets = again;
         }
-        let (mut iterations, mut refits) = (0, 0);
-        self.refine_fingers(&mut targets, &mut fit, None, &mut iterations, &mut refits);
-        outcome.iterations += iterations;
+        let mut refits = 0;
+        self.refine_fingers(&mut targets, &mut fit, None, &mut refits);
         outcome.refits += refits;
         let here = score(&outcome.fit);
         let margin = self.config.status.recovery_margin * here.max(1.0);

@@ -9,7 +9,7 @@ mod smooth;
 mod start;
 
 pub use config::{
-    AngleSmoothingConfig, CorrespondenceConfig, DepthSmoothingConfig, PredictionConfig,
+    AngleSmoothingConfig, BudgetConfig, CorrespondenceConfig, DepthSmoothingConfig, PredictionConfig,
     PredictionModel, ProportionsConfig, StatusConfig, TrackerConfig,
 };
 pub use predict::Motion;
@@ -87,6 +87,16 @@ pub struct Tracker {
     /// wait the last failed search set (see [`StatusConfig::max_search_wait`]).
     #[serde(default)]
     search_wait: (u32, u32),
+    /// The search for the hand without a prediction, while it lasts.
+    #[serde(default)]
+    acquisition: start::Search,
+    /// The hand the acquisition found, when the frame that found it had no
+    /// budget left to settle it.
+    #[serde(default)]
+    acquired: Option<Pose>,
+    /// The search from scratch of a troubled frame, while it lasts.
+    #[serde(default)]
+    recovery: start::Search,
     /// Running estimate of the marker RMS while tracking, pixels: the
     /// frame's own noise level, against which trouble is judged.
     noise_px: Option<f64>,
@@ -129,7 +139,6 @@ struct Outcome {
     fit: FitResult,
     targets: Targets,
     rejected: [bool; NUM_JOINTS],
-    iterations: u32,
     refits: u32,
     predicted: Option<Pose>,
     /// Whether the first fit looked wrong (then it does not teach the noise estimate).
@@ -142,7 +151,6 @@ impl Outcome {
     fn new(
         fit: FitResult,
         targets: Targets,
-        iterations: u32,
         refits: u32,
         predicted: Option<Pose>,
     ) -> Outcome {
@@ -150,7 +158,6 @@ impl Outcome {
             fit,
             targets,
             rejected: [false; NUM_JOINTS],
-            iterations,
             refits,
             predicted,
             troubled: false,
@@ -176,6 +183,9 @@ impl Tracker {
             noise_px: None,
             hidden_tried: [(0, 0); 5],
             search_wait: (0, 0),
+            acquisition: Default::default(),
+            acquired: None,
+            recovery: Default::default(),
             learning: Default::default(),
             scratch: Scratch::default(),
         }
@@ -239,6 +249,8 @@ impl Tracker {
     /// Forgets the motion: the next frame starts from scratch.
     pub fn reset(&mut self) {
         self.motion = None;
+        self.acquisition = Default::default();
+        self.acquired = None;
     }
 
     /// Fits one frame's candidates (timestamp `t`, seconds) and returns its
@@ -248,6 +260,9 @@ impl Tracker {
         let frame = self.frames;
         self.frames += 1;
         self.gather(observations);
+        self.scratch
+            .fitter
+            .set_budget(self.config.budget.iterations_per_frame);
         self.scratch.fit_config.clone_from(&self.config.fit);
         if let (Some(noise), Some(c)) = (self.noise_px, self.config.status.adaptive_sigma) {
             // Weigh markers by the noise they actually show, so the motion
@@ -480,6 +495,11 @@ impl Tracker {
         self.marker_model.see_occluders(&self.hand, &kin);
     }
 
+    /// Whether the frame's budget allows another fit.
+    fn can_fit(&self) -> bool {
+        self.scratch.fitter.has_budget()
+    }
+
     fn fit(&mut self, targets: &Targets, prior: Option<&Prior>, start: &Pose) -> FitResult {
         let problem = Problem {
             hand: &self.hand,
@@ -511,31 +531,20 @@ impl Tracker {
             return None;
         }
         let mut fit = self.fit(&targets, Some(&prior), &predicted);
-        let mut iterations = fit.iterations;
-        self.refine_fingers(
-            &mut targets,
-            &mut fit,
-            Some(&prior),
-            &mut iterations,
-            &mut refits,
-        );
-        self.settle(
-            &mut targets,
-            &mut fit,
-            Some(&prior),
-            &mut iterations,
-            &mut refits,
-        );
-        let mut outcome = Outcome::new(fit, targets, iterations, refits, Some(predicted));
+        self.refine_fingers(&mut targets, &mut fit, Some(&prior), &mut refits);
+        self.settle(&mut targets, &mut fit, Some(&prior), &mut refits);
+        let mut outcome = Outcome::new(fit, targets, refits, Some(predicted));
         self.explain_hidden(&mut outcome, Some(&prior));
         outcome.troubled = self.in_trouble(&outcome);
         if !outcome.troubled {
             self.search_wait = (0, 0);
+            self.recovery = Default::default();
         } else if self.search_wait.0 > 0 {
             self.search_wait.0 -= 1;
             self.refit_from_many(&mut outcome, false);
+        } else if self.refit_from_many(&mut outcome, true) {
+            // The search goes on on the next troubled frame.
         } else {
-            self.refit_from_many(&mut outcome, true);
             if self.in_trouble(&outcome) && self.may_reconsider_fingers(&outcome.targets) {
                 self.reconsider_fingers(&mut outcome);
             }
@@ -567,23 +576,34 @@ impl Tracker {
             self.assign_by_reach();
         }
         let mut targets = self.choose(None);
-        let mut iterations = 0;
-        let Tracker {
-            scratch,
-            hand,
-            marker_model,
-            camera,
-            ..
-        } = self;
-        let mut fit = start::fit_from_scratch(
-            &mut scratch.fitter,
-            &scratch.fit_config,
-            hand,
-            marker_model,
-            camera,
-            &targets,
-            &mut iterations,
-        )?;
+        let mut fit = match self.acquired.take() {
+            // The search ended on an earlier frame: its hand, fitted to this one.
+            Some(pose) => self.fit(&targets, None, &pose),
+            None => {
+                let Tracker {
+                    scratch,
+                    hand,
+                    marker_model,
+                    camera,
+                    acquisition,
+                    ..
+                } = self;
+                let fit = acquisition.advance(
+                    &mut scratch.fitter,
+                    &scratch.fit_config,
+                    hand,
+                    marker_model,
+                    camera,
+                    &targets,
+                )?;
+                if !self.can_fit() {
+                    // What follows the search is worth a frame of its own.
+                    self.acquired = Some(fit.pose);
+                    return None;
+                }
+                fit
+            }
+        };
         let mut refits = 0;
         if fingers {
             // The open-hand guess placed the candidates; the fit knows better.
@@ -591,14 +611,13 @@ impl Tracker {
             let again = self.choose(Some(&self.project_all(&fit.pose)));
             if again != targets {
                 let refit = self.fit(&again, None, &fit.pose);
-                iterations += refit.iterations;
                 refits += 1;
                 (targets, fit) = (again, refit);
             }
-            self.refine_fingers(&mut targets, &mut fit, None, &mut iterations, &mut refits);
+            self.refine_fingers(&mut targets, &mut fit, None, &mut refits);
         }
-        self.settle(&mut targets, &mut fit, None, &mut iterations, &mut refits);
-        let mut outcome = Outcome::new(fit, targets, iterations, refits, None);
+        self.settle(&mut targets, &mut fit, None, &mut refits);
+        let mut outcome = Outcome::new(fit, targets, refits, None);
         self.reject_outliers(&mut outcome, None);
         self.explain_hidden(&mut outcome, None);
         self.check_size(&mut outcome, None);
@@ -645,7 +664,7 @@ impl Tracker {
     /// depth they give ([`StatusConfig::ring_size_tolerance`]).
     fn check_size(&mut self, outcome: &mut Outcome, prior: Option<&Prior>) {
         let tolerance = self.config.status.ring_size_tolerance;
-        if tolerance <= 0.0 {
+        if tolerance <= 0.0 || !self.can_fit() {
             return;
         }
         let Some(ratio) = self.size_ratio(&outcome.fit.pose, &outcome.targets) else {
@@ -662,7 +681,6 @@ impl Tracker {
             sigma: p.sigma,
         });
         let refit = self.fit(&outcome.targets, moved.as_ref(), &start);
-        outcome.iterations += refit.iterations;
         outcome.refits += 1;
         let Some(after) = self.size_ratio(&refit.pose, &outcome.targets) else {
             return;
@@ -681,20 +699,21 @@ impl Tracker {
         targets: &mut Targets,
         fit: &mut FitResult,
         prior: Option<&Prior>,
-        iterations: &mut u32,
         refits: &mut u32,
     ) {
         if !self.has_finger_candidates() {
             return;
         }
         for _ in 0..2 {
+            if !self.can_fit() {
+                break;
+            }
             let kept = self.scratch.finger_choices;
             if !self.reassign_fingers(&fit.pose) {
                 break;
             }
             let again = self.choose(Some(&self.project_all(&fit.pose)));
             let refit = self.fit(&again, prior, &fit.pose);
-            *iterations += refit.iterations;
             *refits += 1;
             if refit.cost.total() < fit.cost.total() {
                 *targets = again;
@@ -713,16 +732,14 @@ impl Tracker {
         targets: &mut Targets,
         fit: &mut FitResult,
         prior: Option<&Prior>,
-        iterations: &mut u32,
         refits: &mut u32,
     ) {
         for _ in 0..2 {
             let again = self.choose(Some(&self.project_all(&fit.pose)));
-            if again == *targets {
+            if again == *targets || !self.can_fit() {
                 break;
             }
             let refit = self.fit(&again, prior, &fit.pose);
-            *iterations += refit.iterations;
             *refits += 1;
             if refit.cost.total() < fit.cost.total() {
                 *targets = again;
@@ -738,10 +755,12 @@ impl Tracker {
             self.ambiguous(&projected, targets)
         };
         for (j, uv, score) in alternatives {
+            if !self.can_fit() {
+                break;
+            }
             let mut alternative = *targets;
             alternative.set(j, uv, self.target_weight(j, score));
             let tentative = self.fit(&alternative, prior, &fit.pose);
-            *iterations += tentative.iterations;
             *refits += 1;
             if tentative.cost.total() < fit.cost.total() {
                 *targets = alternative;
@@ -765,10 +784,9 @@ impl Tracker {
                 any = true;
             }
         }
-        if any && outcome.targets.count() > 0 {
+        if any && outcome.targets.count() > 0 && self.can_fit() {
             let start = outcome.fit.pose;
             outcome.fit = self.fit(&outcome.targets, prior, &start);
-            outcome.iterations += outcome.fit.iterations;
             outcome.refits += 1;
         }
     }
@@ -831,11 +849,13 @@ impl Tracker {
                 |f: &FitResult, n: usize| f.cost.markers + f.cost.strain + weight * n as f64;
             let mut best = (score(&outcome.fit, now), None);
             for curl in &HIDDEN_CURLS {
+                if !self.can_fit() {
+                    break;
+                }
                 let mut start = outcome.fit.pose;
                 let c = 4 * finger.index();
                 start.angles[c + 1..c + 4].copy_from_slice(curl);
                 let fit = self.fit(&outcome.targets, Some(&held(curl)), &start);
-                outcome.iterations += fit.iterations;
                 outcome.refits += 1;
                 let s = score(&fit, contradictions(self, &fit.pose, finger));
                 if s < best.0 {
@@ -889,8 +909,9 @@ impl Tracker {
 
     /// The thesis's cure for false minima: refit from several shapes and
     /// keep the one that explains the markers best; `from_scratch`, also
-    /// search from scratch when none of them explains the markers.
-    fn refit_from_many(&mut self, outcome: &mut Outcome, from_scratch: bool) {
+    /// search from scratch when none of them explains the markers. Whether
+    /// that search is still under way (the frame's budget ran out).
+    fn refit_from_many(&mut self, outcome: &mut Outcome, from_scratch: bool) -> bool {
         // Finger-labelled markers without the palm's place the hand loosely
         // enough that a basin far along the view ray can explain them as
         // well as the right one: such a basin is not one to go to.
@@ -911,7 +932,6 @@ impl Tracker {
             }
         };
         let here = self.fit(&outcome.targets, None, &outcome.fit.pose);
-        outcome.iterations += here.iterations;
         let mut starts: Vec<Pose> = START_SHAPES
             .iter()
             .map(|s| here.pose.with_shape(s))
@@ -931,8 +951,10 @@ impl Tracker {
         }
         let mut best = here;
         for start in starts {
+            if !self.can_fit() {
+                break;
+            }
             let fit = self.fit(&outcome.targets, None, &start);
-            outcome.iterations += fit.iterations;
             outcome.refits += 1;
             if score(&fit) < score(&best) {
                 best = fit;
@@ -942,26 +964,27 @@ impl Tracker {
         if score(&best) < score(&here) && !self.misfit(&best) {
             outcome.fit = best;
             outcome.restarted = true;
-            return;
+            self.recovery = Default::default();
+            return false;
         }
         if !from_scratch {
-            return;
+            return false;
         }
         let Tracker {
             scratch,
             hand,
             marker_model,
             camera,
+            recovery,
             ..
         } = self;
-        if let Some(fresh) = start::fit_from_scratch(
+        if let Some(fresh) = recovery.advance(
             &mut scratch.fitter,
             &scratch.fit_config,
             hand,
             marker_model,
             camera,
             &outcome.targets,
-            &mut outcome.iterations,
         ) {
             outcome.refits += 1;
             if score(&fresh) < score(&best) {
@@ -975,6 +998,7 @@ impl Tracker {
             outcome.fit = best;
             outcome.restarted = true;
         }
+        self.recovery.is_under_way()
     }
 
     fn status_of(&self, outcome: &Outcome, t: f64) -> Status {
@@ -1081,7 +1105,10 @@ impl Tracker {
         } else {
             Status::Lost
         };
+        // While the hand is being searched for, its best guess so far.
+        let guess = self.acquired.or_else(|| self.acquisition.best_guess());
         let pose = predicted
+            .or(guess)
             .or(self.last_good)
             .unwrap_or_else(|| self.default_pose());
         if status == Status::Lost {
@@ -1108,7 +1135,7 @@ impl Tracker {
             residual_px: [0.0; NUM_JOINTS],
             rms_px: 0.0,
         };
-        let outcome = Outcome::new(fit, targets, 0, 0, predicted);
+        let outcome = Outcome::new(fit, targets, 0, predicted);
         self.describe(frame, t, status, &outcome)
     }
 
@@ -1162,7 +1189,7 @@ impl Tracker {
             rejected,
             quality: Quality {
                 rms_px: outcome.fit.rms_px,
-                iterations: outcome.iterations,
+                iterations: self.scratch.fitter.spent(),
                 cost: outcome.fit.cost.total(),
                 strain: outcome.fit.cost.strain,
                 deviation: deviation(&self.hand, &outcome.fit.pose, outcome.predicted.as_ref()),

@@ -134,12 +134,13 @@ impl Tracker {
             max_iterations: config.max_iterations,
         };
         let mut theta = self.learning.theta.unwrap_or([0.0; NUM_PROPORTIONS]);
-        let fit = fit_proportions(
-            &mut self.scratch.fitter,
-            &problem,
-            &mut self.learning.keyframes,
-            &mut theta,
-        );
+        // Learning is not the frame's own work and runs a handful of times
+        // per session: it does not draw on the frame's budget.
+        let keyframes = &mut self.learning.keyframes;
+        let fit = self
+            .scratch
+            .fitter
+            .unbudgeted(|fitter| fit_proportions(fitter, &problem, keyframes, &mut theta));
         let keyframes = self.learning.keyframes.len().max(1) as f64;
         let mm_per_px = self
             .learning

@@ -2,6 +2,7 @@
 //! palm points from many orientations, then fit from a few shapes.
 
 use nalgebra::{UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
 
 use crate::camera::Camera;
 use crate::fit::{ALL_ACTIVE, FitConfig, FitResult, Fitter, Problem, RIGID, Targets};
@@ -25,6 +26,16 @@ pub const START_SHAPES: [[f64; NUM_ANGLES]; 3] = [
         1.6, 1.0,
     ],
 ];
+
+/// Iteration cap of a rigid placement.
+const RIGID_ITERATIONS: u32 = 30;
+
+/// Iterations each start orientation is given before the most promising
+/// [`SCREENED`] of them are fitted to the end.
+const SCREEN_ITERATIONS: u32 = 4;
+
+/// Start orientations fitted to the end after the screening.
+const SCREENED: usize = 6;
 
 /// Rigid placements kept for the full fits.
 const KEPT_PLACEMENTS: usize = 3;
@@ -55,26 +66,61 @@ fn start_orientations() -> impl Iterator<Item = UnitQuaternion<f64>> {
     })
 }
 
-/// Fits from scratch: rigid placements first, then full fits from
-/// [`START_SHAPES`]. `None` when fewer than three points are observed.
-pub fn fit_from_scratch(
-    fitter: &mut Fitter,
-    config: &FitConfig,
-    hand: &HandGeometry,
-    markers: &MarkerModel,
-    camera: &Camera,
-    targets: &Targets,
-    iterations: &mut u32,
-) -> Option<FitResult> {
-    if targets.count() < 3 {
-        return None;
+/// Number of start orientations ([`start_orientations`]).
+const ORIENTATIONS: usize = 48;
+
+/// A search from scratch: rigid placements from every start orientation,
+/// then full fits of the best few from each of [`START_SHAPES`]. A frame's
+/// budget may stop it after any fit; the next frame it is given goes on
+/// from there with that frame's targets, so a search costs no frame more
+/// than its budget (SPEC §5.7).
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub(super) struct Search {
+    /// Fits done: the orientations screened, the screened ones fitted to
+    /// the end, then (placement, shape) pairs.
+    done: usize,
+    /// The most promising distinct orientations after a few iterations.
+    screened: [Option<(f64, Pose)>; SCREENED],
+    /// The best distinct rigid placements so far, by cost.
+    kept: [Option<(f64, Pose)>; KEPT_PLACEMENTS],
+    /// The best full fit so far: its cost and pose.
+    best: Option<(f64, Pose)>,
+}
+
+impl Search {
+    /// Whether a search is under way (some of its fits done).
+    pub(super) fn is_under_way(&self) -> bool {
+        self.done > 0
     }
-    let mut best: Option<FitResult> = None;
-    for placement in rigid_placements(fitter, config, hand, markers, camera, targets, iterations)
-        .into_iter()
-        .flatten()
-    {
-        for shape in &START_SHAPES {
+
+    /// The best hand found so far: the best full fit, else the best rigid
+    /// placement.
+    pub(super) fn best_guess(&self) -> Option<Pose> {
+        self.best
+            .or(self.kept[0])
+            .or(self.screened[0])
+            .map(|(_, pose)| pose)
+    }
+
+    /// Goes on with the search on `targets` as far as the fitter's budget
+    /// allows. Returns its result once every fit is done, fitted to these
+    /// targets, and is then ready for a new search; `None` while fits
+    /// remain or when fewer than three points are observed.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn advance(
+        &mut self,
+        fitter: &mut Fitter,
+        config: &FitConfig,
+        hand: &HandGeometry,
+        markers: &MarkerModel,
+        camera: &Camera,
+        targets: &Targets,
+    ) -> Option<FitResult> {
+        if targets.count() < 3 {
+            *self = Search::default();
+            return None;
+        }
+        let full = |placement: &Pose, shape: &[f64; NUM_ANGLES], fitter: &mut Fitter| {
             let problem = Problem {
                 hand,
                 markers,
@@ -83,80 +129,136 @@ pub fn fit_from_scratch(
                 prior: None,
                 active: &ALL_ACTIVE,
             };
-            let fit = fitter.fit(config, &problem, &placement.with_shape(shape));
-            *iterations += fit.iterations;
-            if best
-                .as_ref()
-                .is_none_or(|b| fit.cost.total() < b.cost.total())
-            {
-                best = Some(fit);
+            fitter.fit(config, &problem, &placement.with_shape(shape))
+        };
+        let rigid = RigidStart::new(hand, camera, targets);
+        while self.done < ORIENTATIONS && fitter.has_budget() {
+            let q = start_orientations().nth(self.done).expect("48 orientations");
+            let start = rigid.start(q);
+            if let Some((cost, pose)) = rigid.fit(fitter, config, markers, camera, &start, SCREEN_ITERATIONS) {
+                keep_best(&mut self.screened, cost, pose);
+            }
+            self.done += 1;
+        }
+        while (ORIENTATIONS..ORIENTATIONS + SCREENED).contains(&self.done) && fitter.has_budget() {
+            let screened = self.screened[self.done - ORIENTATIONS];
+            self.done += 1;
+            let Some((_, start)) = screened else {
+                continue;
+            };
+            if let Some((cost, pose)) = rigid.fit(fitter, config, markers, camera, &start, RIGID_ITERATIONS) {
+                keep_best(&mut self.kept, cost, pose);
             }
         }
+        const FULL: usize = ORIENTATIONS + SCREENED;
+        let fits = FULL + KEPT_PLACEMENTS * START_SHAPES.len();
+        let mut latest = None;
+        while (FULL..fits).contains(&self.done) && fitter.has_budget() {
+            let k = self.done - FULL;
+            self.done += 1;
+            let Some((_, placement)) = self.kept[k / START_SHAPES.len()] else {
+                continue;
+            };
+            let fit = full(&placement, &START_SHAPES[k % START_SHAPES.len()], fitter);
+            if self.best.is_none_or(|(c, _)| fit.cost.total() < c) {
+                self.best = Some((fit.cost.total(), fit.pose));
+                latest = Some(fit);
+            }
+        }
+        if self.done < fits {
+            return None;
+        }
+        // A best found on an earlier frame is fitted to this one's targets.
+        let best = self.best?;
+        let result = match latest.filter(|f| f.pose == best.1) {
+            Some(fit) => fit,
+            None if fitter.has_budget() => full(&best.1, &best.1.angles, fitter),
+            None => return None,
+        };
+        *self = Search::default();
+        Some(result)
     }
-    best
 }
 
-/// The best few rigid placements of the hand, fitted to the palm points (or
-/// to all points in a relaxed shape when fewer than four palm points show).
-fn rigid_placements(
-    fitter: &mut Fitter,
-    config: &FitConfig,
-    hand: &HandGeometry,
-    markers: &MarkerModel,
-    camera: &Camera,
-    targets: &Targets,
-    iterations: &mut u32,
-) -> [Option<Pose>; KEPT_PLACEMENTS] {
-    let mut palm = Targets::default();
-    for j in Joint::ALL
-        .into_iter()
-        .filter(|j| j.is_palm())
-        .map(Joint::index)
-    {
-        if targets.has(j) {
-            palm.set(j, targets.uv[j], targets.weight[j]);
+/// What the rigid placements of one frame share: the points they fit and
+/// where the model's centroid of them goes.
+struct RigidStart<'a> {
+    hand: &'a HandGeometry,
+    used: Targets,
+    shape: [f64; NUM_ANGLES],
+    centre: Vector3<f64>,
+    local_centre: Vector3<f64>,
+}
+
+impl<'a> RigidStart<'a> {
+    /// The palm points when at least four show (in the open shape), else
+    /// every point (in a relaxed shape).
+    fn new(hand: &'a HandGeometry, camera: &Camera, targets: &Targets) -> RigidStart<'a> {
+        let mut palm = Targets::default();
+        for j in Joint::ALL
+            .into_iter()
+            .filter(|j| j.is_palm())
+            .map(Joint::index)
+        {
+            if targets.has(j) {
+                palm.set(j, targets.uv[j], targets.weight[j]);
+            }
+        }
+        let (used, shape) = if palm.count() >= 4 {
+            (palm, START_SHAPES[0])
+        } else {
+            (*targets, START_SHAPES[1])
+        };
+        let depth = depth_from_size(hand, camera, &used, &shape);
+        let local = forward_kinematics(
+            hand,
+            &Pose::new(Vector3::zeros(), UnitQuaternion::identity(), shape),
+        );
+        RigidStart {
+            hand,
+            centre: centroid_ray(camera, &used) * depth,
+            local_centre: centroid_of(&used, &local),
+            used,
+            shape,
         }
     }
-    let (used, shape) = if palm.count() >= 4 {
-        (&palm, &START_SHAPES[0])
-    } else {
-        (targets, &START_SHAPES[1])
-    };
-    let depth = depth_from_size(hand, camera, used, shape);
-    let centre = centroid_ray(camera, used);
-    let local = forward_kinematics(
-        hand,
-        &Pose::new(Vector3::zeros(), UnitQuaternion::identity(), *shape),
-    );
-    let local_centre = centroid_of(used, &local);
-    let rigid_config = FitConfig {
-        max_iterations: 30,
-        ..config.clone()
-    };
-    let mut kept: [Option<(f64, Pose)>; KEPT_PLACEMENTS] = [None; KEPT_PLACEMENTS];
-    for q in start_orientations() {
-        // Put the observed points' model centroid on their image centroid's ray.
-        let start = Pose::new(centre * depth - q * local_centre, q, *shape);
+
+    /// The start from orientation `q`: the observed points' model
+    /// centroid on their image centroid's ray.
+    fn start(&self, q: UnitQuaternion<f64>) -> Pose {
+        Pose::new(self.centre - q * self.local_centre, q, self.shape)
+    }
+
+    /// The rigid fit from `start` within `iterations`, its cost and pose;
+    /// `None` behind the camera.
+    fn fit(
+        &self,
+        fitter: &mut Fitter,
+        config: &FitConfig,
+        markers: &MarkerModel,
+        camera: &Camera,
+        start: &Pose,
+        iterations: u32,
+    ) -> Option<(f64, Pose)> {
+        let rigid_config = FitConfig {
+            max_iterations: iterations,
+            ..config.clone()
+        };
         let problem = Problem {
-            hand,
+            hand: self.hand,
             markers,
             camera,
-            targets: used,
+            targets: &self.used,
             prior: None,
             active: &RIGID,
         };
-        let fit = fitter.fit(&rigid_config, &problem, &start);
-        *iterations += fit.iterations;
-        if fit.pose.position.z <= 0.0 {
-            continue;
-        }
-        keep_best(&mut kept, fit.cost.total(), fit.pose);
+        let fit = fitter.fit(&rigid_config, &problem, start);
+        (fit.pose.position.z > 0.0).then_some((fit.cost.total(), fit.pose))
     }
-    kept.map(|k| k.map(|(_, pose)| pose))
 }
 
 /// Inserts a placement into the sorted list of the best distinct ones.
-fn keep_best(kept: &mut [Option<(f64, Pose)>; KEPT_PLACEMENTS], cost: f64, pose: Pose) {
+fn keep_best<const N: usize>(kept: &mut [Option<(f64, Pose)>; N], cost: f64, pose: Pose) {
     if let Some(slot) = kept.iter().position(|k| {
         k.is_some_and(|(_, p)| p.orientation.angle_to(&pose.orientation) < DISTINCT_ORIENTATION)
     }) {
@@ -166,8 +268,8 @@ fn keep_best(kept: &mut [Option<(f64, Pose)>; KEPT_PLACEMENTS], cost: f64, pose:
         }
         return;
     }
-    if kept[KEPT_PLACEMENTS - 1].is_none_or(|(c, _)| cost < c) {
-        kept[KEPT_PLACEMENTS - 1] = Some((cost, pose));
+    if kept[N - 1].is_none_or(|(c, _)| cost < c) {
+        kept[N - 1] = Some((cost, pose));
         kept.sort_by(order);
     }
 }
