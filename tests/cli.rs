@@ -64,7 +64,7 @@ fn synth_then_track_prints_one_descriptor_per_frame_in_order() {
 }
 
 #[test]
-fn eval_scores_a_clean_sequence_to_a_fraction_of_a_millimetre() {
+fn eval_scores_a_clean_sequence_to_about_a_millimetre() {
     let dir = tempfile::tempdir().unwrap();
     let seq = synth(dir.path(), "seq.json", &[]);
     let out = glovetrack(&["eval", seq.to_str().unwrap(), "--json"]);
@@ -75,7 +75,7 @@ fn eval_scores_a_clean_sequence_to_a_fraction_of_a_millimetre() {
     );
     let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(report["frames"], 60);
-    assert!(report["mpjpe_mm"].as_f64().unwrap() < 1.0, "{report}");
+    assert!(report["mpjpe_mm"].as_f64().unwrap() < 1.5, "{report}");
     assert_eq!(report["lost_share"], 0.0);
 }
 

@@ -563,13 +563,23 @@ async fn bad_frames_get_problem_documents_and_the_session_goes_on() {
             .body(body)
             .send()
     };
-    let r = png(rendered_png(3), "?t=1.5").await.unwrap();
-    assert_eq!(r.status(), 200);
-    let d: Value = r.json().await.unwrap();
+    // The glove appears: the search for it may take a few frames of the budget.
+    let (mut used, mut glove_frames) = (Vec::new(), 0);
+    for k in 0..10 {
+        glove_frames += 1;
+        let r = png(rendered_png(3), &format!("?t={}", 1.5 + 0.01 * k as f64))
+            .await
+            .unwrap();
+        assert_eq!(r.status(), 200);
+        let d: Value = r.json().await.unwrap();
+        used = d["used"].as_array().unwrap().clone();
+        if used.len() >= 5 {
+            break;
+        }
+    }
     assert!(
-        d["used"].as_array().unwrap().len() >= 5,
-        "markers found in a rendered glove: {}",
-        d["used"]
+        used.len() >= 5,
+        "markers found in a rendered glove: {used:?}"
     );
     let r = png(png_bytes(640, 480), "?t=1.7").await.unwrap();
     assert_eq!(r.status(), 200, "a frame without a glove is still a frame");
@@ -595,10 +605,10 @@ async fn bad_frames_get_problem_documents_and_the_session_goes_on() {
         .header("content-type", "application/octet-stream")
         .body(vec![1u8; 30]);
     assert_problem(rgba.send().await.unwrap(), 400, "GTRGBA01").await;
-    // After all that the session still tracks (two image frames were tracked too).
+    // After all that the session still tracks (the image frames were tracked too).
     let r = app.post_frame(&id, &frame(3.0)).await;
     assert_eq!(r.status(), 200);
-    assert_eq!(r.json::<Value>().await.unwrap()["frame"], 3);
+    assert_eq!(r.json::<Value>().await.unwrap()["frame"], 2 + glove_frames);
     app.shutdown().await;
 }
 
@@ -1116,7 +1126,11 @@ async fn a_job_a_stream_the_command_line_and_direct_tracking_give_identical_join
     assert_eq!(from_job.len(), 30);
 
     let (seq, hand) = glovetrack::core::Sequence::from_json(&sequence.to_string()).unwrap();
-    let mut tracker = Tracker::new(seq.camera.clone(), hand, TrackerConfig::default());
+    // A job tracks with the default tuning, a live session within the frame budget.
+    let mut batch = Tracker::new(seq.camera.clone(), hand.clone(), TrackerConfig::default());
+    let live_config = ServerConfig::default().session_tracker();
+    let budget = live_config.budget.iterations_per_frame.unwrap();
+    let mut live = Tracker::new(seq.camera.clone(), hand, live_config);
     let id = app.create_session().await;
     let mut ws = app.connect(&id).await;
     next_json(&mut ws).await;
@@ -1125,16 +1139,22 @@ async fn a_job_a_stream_the_command_line_and_direct_tracking_give_identical_join
             .await
             .unwrap();
         let streamed = next_json(&mut ws).await;
-        let direct = serde_json::to_value(tracker.track(f.t, &f.observations())).unwrap();
+        let direct = serde_json::to_value(live.track(f.t, &f.observations())).unwrap();
         assert_eq!(
             streamed["joints"], direct["joints"],
             "frame {i}: stream and direct tracking agree"
         );
+        assert!(streamed["quality"]["iterations"].as_u64().unwrap() <= u64::from(budget));
+        let direct = serde_json::to_value(batch.track(f.t, &f.observations())).unwrap();
         assert_eq!(
             from_job[i]["joints"], direct["joints"],
             "frame {i}: job and direct tracking agree"
         );
     }
+    assert!(
+        from_job[0]["quality"]["iterations"].as_u64().unwrap() > u64::from(budget),
+        "the first frame's search is dearer than a live frame may be"
+    );
     // And the command line, on the same input.
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("sequence.json");

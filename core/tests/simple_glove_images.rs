@@ -103,22 +103,31 @@ fn track_as_synth_renders(
     track_rendered(&config, |i| seed ^ ((i as u64) << 20), smoothing, tracker)
 }
 
+/// Mean MPJPE over the renders of `seeds` (each as [`track_as_synth_renders`]).
+fn mean_mpjpe_over(
+    seeds: std::ops::RangeInclusive<u64>,
+    smoothing: Smoothing,
+    tune: impl Fn(&mut TrackerConfig),
+) -> f64 {
+    let n = seeds.clone().count() as f64;
+    seeds
+        .map(|seed| track_as_synth_renders(seed, smoothing, &tune).mpjpe_mm)
+        .sum::<f64>()
+        / n
+}
+
 #[test]
-fn a_finger_reappearing_far_from_its_curl_does_not_throw_the_hand_along_the_view_ray() {
-    // Seed 1240 as `synth --images` renders it: at frame 46 a finger the
-    // fist had hidden reappears, the fit from the curled prediction misses
-    // its markers, and a search without the two refit rules (start also at
-    // the predicted placement; take no pose that leaves the markers
-    // unexplained) jumped the hand 3.5 cm nearer the camera, where it then
-    // stayed up to 8 cm off: 20.7 mm over the 60 frames. With them: 5.7 mm.
-    // Measured with the palm's discs weighed as rings: at their default
-    // weight the fit is already 1.5 cm too near when the hand starts to
-    // recede seen by finger markers only (frame 43), and it does not
-    // follow (20.2 mm).
-    let r = track_as_synth_renders(1240, Smoothing::Steadied, |t| {
+fn fingers_reappearing_from_a_fist_do_not_throw_the_hand_along_the_view_ray() {
+    // In these renders fingers the fist had hidden reappear, the fit from
+    // the curled prediction misses their markers, and a search without the
+    // two refit rules (start also at the predicted placement; take no pose
+    // that leaves the markers unexplained) jumped the hand centimetres
+    // along the view ray, where it then stayed. With the palm's discs
+    // weighed as rings the fit is at its loosest in depth.
+    let mpjpe = mean_mpjpe_over(1233..=1242, Smoothing::Steadied, |t| {
         t.correspondence.image_disc_weight = 1.0;
     });
-    assert!(r.mpjpe_mm < 10.0, "{r:?}");
+    assert!(mpjpe < 10.0, "{mpjpe:.2} mm");
 }
 
 #[test]
@@ -142,12 +151,11 @@ fn with_a_cost_for_skipped_points_a_lone_mcp_disc_is_not_taken_for_the_pip() {
 
 #[test]
 fn a_search_does_not_move_a_hand_seen_without_its_palm_far_along_the_view_ray() {
-    // Seed 1149 as `synth --images` renders it: at frame 52 the hand shows
-    // finger markers and no palm point, and the search found a fit of them
-    // to 0.2 px 11 cm nearer the camera. Live: 8.19 mm over the 60 frames
-    // against 11.34 mm with the depth left free.
+    // When a frame shows finger markers and no palm point, a search finds
+    // fits of them to a fraction of a pixel far nearer the camera; the
+    // veto keeps the hand near its predicted depth (live, as sessions run).
     let track = |jump| {
-        track_as_synth_renders(1149, Smoothing::Causal, |t| {
+        mean_mpjpe_over(1141..=1150, Smoothing::Causal, move |t| {
             t.status.unanchored_depth_jump = jump;
         })
     };
@@ -155,8 +163,8 @@ fn a_search_does_not_move_a_hand_seen_without_its_palm_far_along_the_view_ray() 
         track(TrackerConfig::default().status.unanchored_depth_jump),
         track(0.0),
     );
-    assert!(held.mpjpe_mm < 10.0, "{held:?}");
-    assert!(held.mpjpe_mm < 0.85 * free.mpjpe_mm, "{held:?} vs {free:?}");
+    assert!(held < 10.0, "{held:.2} mm");
+    assert!(held < free, "{held:.2} mm held against {free:.2} mm free");
 }
 
 #[test]

@@ -40,6 +40,14 @@ struct Case {
     fit_iterations: f64,
     track_us: f64,
     track_iterations: f64,
+    /// Median, 99th percentile and largest cost of one frame of `track_us`.
+    track_p50_us: f64,
+    track_p99_us: f64,
+    track_max_us: f64,
+    /// The same for a live session's tracker (within the service's frame budget).
+    live_us: f64,
+    live_p99_us: f64,
+    live_max_us: f64,
     /// Parse + track + write, microseconds per frame.
     end_to_end_us: f64,
     /// Parse + write only (the same descriptors), microseconds per frame.
@@ -102,6 +110,28 @@ pub fn run(args: BenchArgs) -> Result<(), CliError> {
             r.end_to_end_us / r.io_baseline_us
         )?;
     }
+    say!(
+        "\n{:<36} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "per-frame track cost, µs",
+        "p50",
+        "p99",
+        "max",
+        "live mean",
+        "live p99",
+        "live max"
+    )?;
+    for r in &results {
+        say!(
+            "{:<36} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}",
+            r.name,
+            r.track_p50_us,
+            r.track_p99_us,
+            r.track_max_us,
+            r.live_us,
+            r.live_p99_us,
+            r.live_max_us
+        )?;
+    }
     if let Some(kib) = peak {
         say!("peak memory (whole run): {:.1} MiB", kib as f64 / 1024.0)?;
     }
@@ -137,12 +167,14 @@ fn measure(name: &'static str, seq: &Sequence, repeat: usize) -> Result<Case, Cl
     let tracker_for = |camera: &glovetrack_core::Camera, hand| {
         Tracker::new(camera.clone(), hand, TrackerConfig::default()).with_markers(&markers)
     };
+    let live_config = crate::server::ServerConfig::default().session_tracker();
     let observations: Vec<_> = seq.frames.iter().map(|f| f.observations()).collect();
     let per_frame = |start: Instant| start.elapsed().as_secs_f64() * 1e6 / frames as f64;
     let best = |a: f64, b: f64| a.min(b);
     let (mut fit_us, mut track_us, mut e2e_us, mut io_us) =
         (f64::MAX, f64::MAX, f64::MAX, f64::MAX);
     let (mut fit_it, mut track_it) = (0.0, 0.0);
+    let (mut track_tail, mut live_tail) = (Tail::worst(), Tail::worst());
     for _ in 0..repeat {
         // The fit alone: one Levenberg–Marquardt solve per frame from the
         // previous frame's result, markers taken as labelled.
@@ -180,16 +212,32 @@ fn measure(name: &'static str, seq: &Sequence, repeat: usize) -> Result<Case, Cl
         fit_us = best(fit_us, per_frame(start));
         fit_it = iterations as f64 / frames as f64;
 
-        // The tracker on parsed observations.
+        // The tracker on parsed observations, each frame timed.
         let mut tracker = tracker_for(&seq.camera, hand.clone());
+        let mut costs = Vec::with_capacity(frames);
         let start = Instant::now();
         let descriptors: Vec<Descriptor> = seq
             .frames
             .iter()
             .zip(&observations)
-            .map(|(f, o)| tracker.track(f.t, o))
+            .map(|(f, o)| {
+                let frame = Instant::now();
+                let d = tracker.track(f.t, o);
+                costs.push(frame.elapsed().as_secs_f64() * 1e6);
+                d
+            })
             .collect();
         track_us = best(track_us, per_frame(start));
+        track_tail = track_tail.best(Tail::of(&mut costs));
+        let mut live = Tracker::new(seq.camera.clone(), hand.clone(), live_config.clone())
+            .with_markers(&markers);
+        costs.clear();
+        for (f, o) in seq.frames.iter().zip(&observations) {
+            let frame = Instant::now();
+            black_box(live.track(f.t, o));
+            costs.push(frame.elapsed().as_secs_f64() * 1e6);
+        }
+        live_tail = live_tail.best(Tail::of(&mut costs));
         track_it = descriptors
             .iter()
             .map(|d| f64::from(d.quality.iterations))
@@ -234,9 +282,56 @@ fn measure(name: &'static str, seq: &Sequence, repeat: usize) -> Result<Case, Cl
         fit_iterations: fit_it,
         track_us,
         track_iterations: track_it,
+        track_p50_us: track_tail.p50,
+        track_p99_us: track_tail.p99,
+        track_max_us: track_tail.max,
+        live_us: live_tail.mean,
+        live_p99_us: live_tail.p99,
+        live_max_us: live_tail.max,
         end_to_end_us: e2e_us,
         io_baseline_us: io_us,
     })
+}
+
+/// Per-frame costs of one run, microseconds.
+#[derive(Clone, Copy)]
+struct Tail {
+    mean: f64,
+    p50: f64,
+    p99: f64,
+    max: f64,
+}
+
+impl Tail {
+    fn worst() -> Tail {
+        Tail {
+            mean: f64::MAX,
+            p50: f64::MAX,
+            p99: f64::MAX,
+            max: f64::MAX,
+        }
+    }
+
+    fn of(costs: &mut [f64]) -> Tail {
+        costs.sort_by(f64::total_cmp);
+        let at = |q: f64| costs[((costs.len() as f64 * q) as usize).min(costs.len() - 1)];
+        Tail {
+            mean: costs.iter().sum::<f64>() / costs.len() as f64,
+            p50: at(0.5),
+            p99: at(0.99),
+            max: costs[costs.len() - 1],
+        }
+    }
+
+    /// Each figure's best over repetitions (noise only ever adds).
+    fn best(self, other: Tail) -> Tail {
+        Tail {
+            mean: self.mean.min(other.mean),
+            p50: self.p50.min(other.p50),
+            p99: self.p99.min(other.p99),
+            max: self.max.min(other.max),
+        }
+    }
 }
 
 /// Peak resident memory of this process (Linux `VmHWM`), KiB.

@@ -12,6 +12,7 @@ macro_rules! say {
     };
 }
 
+mod ablate;
 mod bench;
 mod calibrate;
 mod calibrate_hand;
@@ -43,6 +44,8 @@ enum Command {
     ProjectJoints(project::ProjectArgs),
     /// Score a sequence's descriptors against its ground truth.
     Eval(eval::EvalArgs),
+    /// What each switchable mechanism of the tracker is worth on sequences with truth.
+    Ablate(ablate::AblateArgs),
     /// Measure fitting and end-to-end tracking speed.
     Bench(bench::BenchArgs),
     /// Drive N WebSocket sessions at F Hz against a running service; report latency and fps.
@@ -131,6 +134,7 @@ pub fn main() -> ExitCode {
         Command::Track(a) => track::run(a),
         Command::Synth(a) => synth::run(a),
         Command::Eval(a) => eval::run(a),
+        Command::Ablate(a) => ablate::run(a),
         Command::ProjectJoints(a) => project::run(a),
         Command::Bench(a) => bench::run(a),
         Command::Loadtest(a) => loadtest::run(a),

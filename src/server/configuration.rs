@@ -43,6 +43,12 @@ pub struct ServerConfig {
     /// Descriptors waiting to be written to one WebSocket; past it the oldest is dropped.
     #[arg(long, env = "GLOVETRACK_STREAM_OUTBOX_DEPTH", default_value_t = 16)]
     pub stream_outbox_depth: usize,
+    /// Levenberg–Marquardt iterations one frame of a live session may take
+    /// in all (fits, tentative fits, searches); a search that needs more
+    /// goes on over the next frames. 0 means no limit. Sequence jobs are
+    /// not limited.
+    #[arg(long, env = "GLOVETRACK_FRAME_ITERATION_BUDGET", default_value_t = 150)]
+    pub frame_iteration_budget: u32,
     /// Fitting threads; 0 means one per core.
     #[arg(long, env = "GLOVETRACK_WORKERS", default_value_t = 0)]
     pub workers: usize,
@@ -114,6 +120,14 @@ impl Default for ServerConfig {
 }
 
 impl ServerConfig {
+    /// The tracker tuning of a live session: the default, within the frame budget.
+    pub fn session_tracker(&self) -> glovetrack_core::TrackerConfig {
+        let mut config = glovetrack_core::TrackerConfig::default();
+        config.budget.iterations_per_frame =
+            (self.frame_iteration_budget > 0).then_some(self.frame_iteration_budget);
+        config
+    }
+
     /// Number of fitting threads to start.
     pub fn worker_threads(&self) -> usize {
         match self.workers {

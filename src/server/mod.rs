@@ -69,7 +69,11 @@ impl App {
     pub fn new(config: ServerConfig) -> AppState {
         let pool = WorkerPool::start(config.worker_threads(), config.worker_queue_depth);
         Arc::new(App {
-            sessions: SessionRegistry::new(config.max_sessions, config.session_queue_depth),
+            sessions: SessionRegistry::new(
+                config.max_sessions,
+                config.session_queue_depth,
+                config.session_tracker(),
+            ),
             jobs: JobRegistry::new(config.max_jobs),
             pool,
             metrics: telemetry::metrics_handle(),

@@ -115,7 +115,12 @@ pub fn fit_frame(
 
 impl Session {
     /// Settings are checked here: camera and hand errors are 422.
-    fn new(id: String, settings: SessionSettings, lane: Arc<Lane>) -> Result<Session, ApiError> {
+    fn new(
+        id: String,
+        settings: SessionSettings,
+        tracker: TrackerConfig,
+        lane: Arc<Lane>,
+    ) -> Result<Session, ApiError> {
         settings
             .camera
             .validate()
@@ -127,8 +132,8 @@ impl Session {
         // The glove is checked now, its detector built when an image comes.
         let glove = glovetrack_core::detect::Glove::from_spec(&settings.glove)
             .map_err(|e| ApiError::Invalid(e.to_string()))?;
-        let tracker = Tracker::new(settings.camera.clone(), hand, TrackerConfig::default())
-            .with_markers(&glove.markers);
+        let tracker =
+            Tracker::new(settings.camera.clone(), hand, tracker).with_markers(&glove.markers);
         Ok(Session {
             id,
             settings,
@@ -315,14 +320,17 @@ pub struct SessionRegistry {
     sessions: Mutex<HashMap<String, Arc<Session>>>,
     max: usize,
     queue_depth: usize,
+    /// Tuning of every session's tracker.
+    tracker: TrackerConfig,
 }
 
 impl SessionRegistry {
-    pub fn new(max: usize, queue_depth: usize) -> SessionRegistry {
+    pub fn new(max: usize, queue_depth: usize, tracker: TrackerConfig) -> SessionRegistry {
         SessionRegistry {
             sessions: Mutex::new(HashMap::new()),
             max,
             queue_depth,
+            tracker,
         }
     }
 
@@ -336,6 +344,7 @@ impl SessionRegistry {
         let session = Arc::new(Session::new(
             id.clone(),
             settings,
+            self.tracker.clone(),
             pool.lane(self.queue_depth),
         )?);
         let mut sessions = lock(&self.sessions);

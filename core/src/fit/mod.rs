@@ -211,7 +211,9 @@ impl Fitter {
     /// Minimises the cost from `start`, changing only the active parameters,
     /// within `config.max_iterations` and what is left of the budget.
     pub fn fit(&mut self, config: &FitConfig, problem: &Problem, start: &Pose) -> FitResult {
-        let left = self.budget.map_or(u32::MAX, |b| b.saturating_sub(self.spent));
+        let left = self
+            .budget
+            .map_or(u32::MAX, |b| b.saturating_sub(self.spent));
         let cap = config.max_iterations.min(left);
         let Fitter {
             kin, hess, grad, ..

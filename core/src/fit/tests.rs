@@ -383,3 +383,33 @@ fn the_inverse_diagonal_matches_a_full_inverse() {
         assert_relative_eq!(diag[i], full[(i, i)], max_relative = 1e-9);
     }
 }
+
+#[test]
+fn fits_share_the_budget_and_unbudgeted_work_is_neither_capped_nor_counted() {
+    let hand = HandGeometry::from_hand_length(0.18, Handedness::Right).unwrap();
+    let camera = Camera::vga();
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let truth = random_pose(&mut rng, &hand);
+    let targets = exact_targets(&hand, &camera, &truth);
+    let problem = Problem {
+        hand: &hand,
+        markers: &MarkerModel::on_joints(),
+        camera: &camera,
+        targets: &targets,
+        prior: None,
+        active: &ALL_ACTIVE,
+    };
+    let start = perturb(&mut rng, &truth, 0.3);
+    let mut fitter = Fitter::default();
+    let free = fitter.fit(&FitConfig::default(), &problem, &start);
+    assert!(free.iterations > 3, "{} iterations", free.iterations);
+    fitter.set_budget(Some(3));
+    let first = fitter.fit(&FitConfig::default(), &problem, &start);
+    assert_eq!((first.iterations, first.stop), (3, Stop::IterationCap));
+    assert!(!fitter.has_budget());
+    let second = fitter.fit(&FitConfig::default(), &problem, &start);
+    assert_eq!(second.iterations, 0);
+    let outside = fitter.unbudgeted(|f| f.fit(&FitConfig::default(), &problem, &start));
+    assert_eq!(outside.iterations, free.iterations);
+    assert_eq!(fitter.spent(), 3);
+}

@@ -18,7 +18,7 @@ pub struct TrackerConfig {
     pub budget: BudgetConfig,
 }
 
-/// What one frame may cost (SPEC §5.7). Every fit of a frame — the fit
+/// What one frame may cost (SPEC §5.6). Every fit of a frame — the fit
 /// itself, reassignments, tentative fits, refits and searches — draws its
 /// Levenberg–Marquardt iterations from one budget; what it cannot pay for
 /// waits for a later frame, so one hard frame cannot stall the frames of
@@ -28,12 +28,17 @@ pub struct TrackerConfig {
 pub struct BudgetConfig {
     /// Iterations one frame may take in all; `null` for no limit.
     pub iterations_per_frame: Option<u32>,
+    /// Frames more the hand found by a search may take to settle (the
+    /// correspondence sorted out, outliers set aside) before tracking
+    /// starts from it, when one frame's budget does not reach.
+    pub settle_frames: u32,
 }
 
 impl Default for BudgetConfig {
     fn default() -> Self {
         BudgetConfig {
             iterations_per_frame: None,
+            settle_frames: 3,
         }
     }
 }
@@ -299,6 +304,9 @@ pub struct CorrespondenceConfig {
     pub ambiguity_px: f64,
     /// At most this many tentative fits per frame.
     pub max_tentative_fits: usize,
+    /// Iteration cap of a tentative fit of one finger's assignment: the
+    /// assignments are ranked by the cost it reaches.
+    pub finger_fit_iterations: u32,
     /// A used marker farther than this from the fitted model (millimetres at
     /// the hand's depth) is set aside as an outlier and the fit redone.
     pub outlier_mm: f64,
@@ -392,6 +400,7 @@ impl Default for CorrespondenceConfig {
             ambiguity_ratio: 2.0,
             ambiguity_px: 3.0,
             max_tentative_fits: 4,
+            finger_fit_iterations: 120,
             outlier_mm: 15.0,
             gate_mm: 0.0,
             hidden_weight: 4.0,

@@ -9,8 +9,8 @@ mod smooth;
 mod start;
 
 pub use config::{
-    AngleSmoothingConfig, BudgetConfig, CorrespondenceConfig, DepthSmoothingConfig, PredictionConfig,
-    PredictionModel, ProportionsConfig, StatusConfig, TrackerConfig,
+    AngleSmoothingConfig, BudgetConfig, CorrespondenceConfig, DepthSmoothingConfig,
+    PredictionConfig, PredictionModel, ProportionsConfig, StatusConfig, TrackerConfig,
 };
 pub use predict::Motion;
 pub use smooth::{
@@ -90,10 +90,10 @@ pub struct Tracker {
     /// The search for the hand without a prediction, while it lasts.
     #[serde(default)]
     acquisition: start::Search,
-    /// The hand the acquisition found, when the frame that found it had no
-    /// budget left to settle it.
+    /// The hand the acquisition found, while frames with the budget to
+    /// settle it are still to come, and how many have tried.
     #[serde(default)]
-    acquired: Option<Pose>,
+    acquired: Option<(Pose, u32)>,
     /// The search from scratch of a troubled frame, while it lasts.
     #[serde(default)]
     recovery: start::Search,
@@ -148,12 +148,7 @@ struct Outcome {
 }
 
 impl Outcome {
-    fn new(
-        fit: FitResult,
-        targets: Targets,
-        refits: u32,
-        predicted: Option<Pose>,
-    ) -> Outcome {
+    fn new(fit: FitResult, targets: Targets, refits: u32, predicted: Option<Pose>) -> Outcome {
         Outcome {
             fit,
             targets,
@@ -576,9 +571,22 @@ impl Tracker {
             self.assign_by_reach();
         }
         let mut targets = self.choose(None);
-        let mut fit = match self.acquired.take() {
-            // The search ended on an earlier frame: its hand, fitted to this one.
-            Some(pose) => self.fit(&targets, None, &pose),
+        let near_last = match self.last_good {
+            // Lost a moment ago, the hand is most often found where it was.
+            Some(last) if !self.acquisition.is_under_way() && self.acquired.is_none() => {
+                Some(self.fit(&targets, None, &last)).filter(|f| !self.misfit(f))
+            }
+            _ => None,
+        };
+        let tries = self.acquired.map_or(0, |(_, n)| n + 1);
+        // A search spread over frames fitted frames the hand moved through:
+        // its result is no measure of the markers' noise.
+        let spread = self.acquisition.is_under_way() || self.acquired.is_some();
+        let mut fit = match near_last.or_else(|| {
+            let (pose, _) = self.acquired.take()?;
+            Some(self.fit(&targets, None, &pose))
+        }) {
+            Some(fit) => fit,
             None => {
                 let Tracker {
                     scratch,
@@ -598,7 +606,7 @@ impl Tracker {
                 )?;
                 if !self.can_fit() {
                     // What follows the search is worth a frame of its own.
-                    self.acquired = Some(fit.pose);
+                    self.acquired = Some((fit.pose, 0));
                     return None;
                 }
                 fit
@@ -621,6 +629,12 @@ impl Tracker {
         self.reject_outliers(&mut outcome, None);
         self.explain_hidden(&mut outcome, None);
         self.check_size(&mut outcome, None);
+        if !self.can_fit() && tries < self.config.budget.settle_frames {
+            // Cut short, the settling goes on from here on the next frame.
+            self.acquired = Some((outcome.fit.pose, tries));
+            return None;
+        }
+        outcome.troubled = spread;
         Some(outcome)
     }
 
@@ -1106,10 +1120,14 @@ impl Tracker {
             Status::Lost
         };
         // While the hand is being searched for, its best guess so far.
-        let guess = self.acquired.or_else(|| self.acquisition.best_guess());
+        let guess = self
+            .acquired
+            .map(|(pose, _)| pose)
+            .or_else(|| self.acquisition.best_guess());
         let pose = predicted
             .or(guess)
             .or(self.last_good)
+            .or_else(|| self.acquisition.rough_guess())
             .unwrap_or_else(|| self.default_pose());
         if status == Status::Lost {
             self.motion = None;

@@ -73,7 +73,7 @@ const ORIENTATIONS: usize = 48;
 /// then full fits of the best few from each of [`START_SHAPES`]. A frame's
 /// budget may stop it after any fit; the next frame it is given goes on
 /// from there with that frame's targets, so a search costs no frame more
-/// than its budget (SPEC §5.7).
+/// than its budget (SPEC §5.6).
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub(super) struct Search {
     /// Fits done: the orientations screened, the screened ones fitted to
@@ -94,12 +94,15 @@ impl Search {
     }
 
     /// The best hand found so far: the best full fit, else the best rigid
-    /// placement.
+    /// placement fitted to the end (a screened one is no guess yet).
     pub(super) fn best_guess(&self) -> Option<Pose> {
-        self.best
-            .or(self.kept[0])
-            .or(self.screened[0])
-            .map(|(_, pose)| pose)
+        self.best.or(self.kept[0]).map(|(_, pose)| pose)
+    }
+
+    /// The most promising start orientation screened so far, fitted a few
+    /// iterations: often near, sometimes far off.
+    pub(super) fn rough_guess(&self) -> Option<Pose> {
+        self.screened[0].map(|(_, pose)| pose)
     }
 
     /// Goes on with the search on `targets` as far as the fitter's budget
@@ -133,9 +136,13 @@ impl Search {
         };
         let rigid = RigidStart::new(hand, camera, targets);
         while self.done < ORIENTATIONS && fitter.has_budget() {
-            let q = start_orientations().nth(self.done).expect("48 orientations");
+            let q = start_orientations()
+                .nth(self.done)
+                .expect("48 orientations");
             let start = rigid.start(q);
-            if let Some((cost, pose)) = rigid.fit(fitter, config, markers, camera, &start, SCREEN_ITERATIONS) {
+            if let Some((cost, pose)) =
+                rigid.fit(fitter, config, markers, camera, &start, SCREEN_ITERATIONS)
+            {
                 keep_best(&mut self.screened, cost, pose);
             }
             self.done += 1;
@@ -146,7 +153,9 @@ impl Search {
             let Some((_, start)) = screened else {
                 continue;
             };
-            if let Some((cost, pose)) = rigid.fit(fitter, config, markers, camera, &start, RIGID_ITERATIONS) {
+            if let Some((cost, pose)) =
+                rigid.fit(fitter, config, markers, camera, &start, RIGID_ITERATIONS)
+            {
                 keep_best(&mut self.kept, cost, pose);
             }
         }

@@ -851,3 +851,56 @@ fn an_angle_whose_markers_a_frame_lacks_is_reported_as_far_less_certain() {
     let back: Descriptor = serde_json::from_value(json).unwrap();
     assert_eq!(back.quality.angle_sd, Some(sd));
 }
+
+/// Tracks `frames` frames of [`path`] with 0.5 px noise: the descriptors
+/// and each frame's MPJPE, metres.
+fn track_noisy_path(config: TrackerConfig, frames: usize) -> (Vec<Descriptor>, Vec<f64>) {
+    let hand = HandGeometry::from_hand_length(0.18, Handedness::Right).unwrap();
+    let camera = Camera::vga();
+    let mut tracker = Tracker::new(camera.clone(), hand.clone(), config);
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let mut errors = Vec::new();
+    let descriptors = (0..frames)
+        .map(|i| {
+            let truth = path(i, 30.0);
+            let observed = markers(&hand, &camera, &truth, 0.5, &mut rng);
+            let d = tracker.track(i as f64 / 30.0, &observed);
+            errors.push(mpjpe(&d, &hand, &truth));
+            d
+        })
+        .collect();
+    (descriptors, errors)
+}
+
+#[test]
+fn a_frame_budget_bounds_every_frame_and_the_search_it_cuts_short_goes_on_over_later_frames() {
+    let unbounded = track_noisy_path(TrackerConfig::default(), 60);
+    // Without a budget the search for the hand costs the first frame dearly.
+    assert!(unbounded.0[0].quality.iterations > 300);
+    let mut config = TrackerConfig::default();
+    config.budget.iterations_per_frame = Some(60);
+    let (descriptors, errors) = track_noisy_path(config, 60);
+    for d in &descriptors {
+        assert!(
+            d.quality.iterations <= 60,
+            "frame {}: {:?}",
+            d.frame,
+            d.quality
+        );
+    }
+    // The search is spread: the first frames report the hand lost, and it
+    // is found within a few frames, not never.
+    assert_eq!(descriptors[0].status, Status::Lost);
+    let found = descriptors
+        .iter()
+        .position(|d| d.status == Status::Tracking)
+        .expect("the hand is found");
+    assert!(found <= 12, "found at frame {found}");
+    let late = |e: &[f64]| e[30..].iter().sum::<f64>() / 30.0;
+    assert!(
+        late(&errors) < late(&unbounded.1) + 0.002,
+        "bounded {:.2} mm against {:.2} mm",
+        1000.0 * late(&errors),
+        1000.0 * late(&unbounded.1)
+    );
+}
