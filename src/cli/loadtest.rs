@@ -27,9 +27,86 @@ pub struct LoadtestArgs {
     /// Length of the measurement, seconds.
     #[arg(long, default_value_t = 10.0)]
     pub seconds: f64,
+    /// Stream this marker sequence instead of a synthetic open hand: its
+    /// camera, hand and glove are the sessions' settings, and each session
+    /// starts at its own place in it (session k of n at frame k/n of the
+    /// way), looping.
+    #[arg(long)]
+    pub sequence: Option<std::path::PathBuf>,
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
+}
+
+/// What the sessions stream.
+enum Source {
+    /// [`synthetic_frame`], the same for every session.
+    Synthetic,
+    /// A recorded sequence: session settings and its frames' JSON.
+    Sequence { settings: String, frames: Vec<serde_json::Value> },
+}
+
+impl Source {
+    fn read(path: Option<&std::path::Path>) -> Result<Source, CliError> {
+        let Some(path) = path else {
+            return Ok(Source::Synthetic);
+        };
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| CliError::Other(format!("{}: {e}", path.display())))?;
+        let value: serde_json::Value = serde_json::from_str(&text)
+            .map_err(|e| CliError::Input(format!("{}: {e}", path.display())))?;
+        let mut settings = serde_json::Map::new();
+        for key in ["camera", "hand", "glove"] {
+            if let Some(v) = value.get(key) {
+                settings.insert(key.into(), v.clone());
+            }
+        }
+        let frames: Vec<serde_json::Value> = value["frames"]
+            .as_array()
+            .cloned()
+            .unwrap_or_default()
+            .into_iter()
+            .filter(|f| f.get("markers").is_some())
+            .collect();
+        if frames.is_empty() {
+            return Err(CliError::Input(format!(
+                "{}: no marker frames to stream",
+                path.display()
+            )));
+        }
+        Ok(Source::Sequence {
+            settings: serde_json::Value::Object(settings).to_string(),
+            frames,
+        })
+    }
+
+    fn settings(&self) -> String {
+        match self {
+            Source::Synthetic => synthetic_session_json(),
+            Source::Sequence { settings, .. } => settings.clone(),
+        }
+    }
+
+    /// The `k`-th frame a session starting at `offset` sends, at time `t`.
+    fn frame(&self, offset: usize, k: u64, t: f64) -> Result<String, String> {
+        match self {
+            Source::Synthetic => serde_json::to_string(&synthetic_frame(t)).map_err(|e| e.to_string()),
+            Source::Sequence { frames, .. } => {
+                let i = (offset + k as usize) % frames.len();
+                let mut frame = serde_json::Map::new();
+                frame.insert("t".into(), t.into());
+                frame.insert("markers".into(), frames[i]["markers"].clone());
+                Ok(serde_json::Value::Object(frame).to_string())
+            }
+        }
+    }
+
+    fn offset(&self, session: usize, sessions: usize) -> usize {
+        match self {
+            Source::Synthetic => 0,
+            Source::Sequence { frames, .. } => session * frames.len() / sessions.max(1),
+        }
+    }
 }
 
 /// A synthetic marker frame of an open right hand, 0.5 m in front of a
@@ -74,8 +151,7 @@ pub fn synthetic_session_json() -> String {
 /// Creates a session over plain HTTP/1.1. Written by hand because the
 /// service's HTTP client crates are test-only dependencies and one POST
 /// per session is all the tool needs.
-async fn create_session(addr: &str) -> Result<String, String> {
-    let body = synthetic_session_json();
+async fn create_session(addr: &str, body: &str) -> Result<String, String> {
     let mut tcp = tokio::net::TcpStream::connect(addr)
         .await
         .map_err(|e| format!("connect {addr}: {e}"))?;
@@ -107,8 +183,14 @@ struct SessionResult {
     sent: u64,
 }
 
-async fn drive_session(addr: String, rate: f64, length: Duration) -> Result<SessionResult, String> {
-    let id = create_session(&addr).await?;
+async fn drive_session(
+    addr: String,
+    source: std::sync::Arc<Source>,
+    offset: usize,
+    rate: f64,
+    length: Duration,
+) -> Result<SessionResult, String> {
+    let id = create_session(&addr, &source.settings()).await?;
     let url = format!("ws://{addr}/v1/sessions/{id}/stream");
     let (socket, _) = tokio_tungstenite::connect_async(url.as_str())
         .await
@@ -128,8 +210,7 @@ async fn drive_session(addr: String, rate: f64, length: Duration) -> Result<Sess
                     sending = false;
                     continue;
                 }
-                let frame = synthetic_frame(start.elapsed().as_secs_f64());
-                let text = serde_json::to_string(&frame).map_err(|e| e.to_string())?;
+                let text = source.frame(offset, seq, start.elapsed().as_secs_f64())?;
                 in_flight.push_back((seq, Instant::now()));
                 seq += 1;
                 result.sent += 1;
@@ -176,11 +257,21 @@ pub fn run(args: LoadtestArgs) -> Result<(), CliError> {
             "--sessions, --rate and --seconds must be positive".into(),
         ));
     }
+    let source = std::sync::Arc::new(Source::read(args.sequence.as_deref())?);
     let runtime = tokio::runtime::Runtime::new().map_err(|e| CliError::Other(e.to_string()))?;
     let length = Duration::from_secs_f64(args.seconds);
     let results = runtime.block_on(async {
         let tasks: Vec<_> = (0..args.sessions)
-            .map(|_| tokio::spawn(drive_session(args.addr.clone(), args.rate, length)))
+            .map(|k| {
+                let offset = source.offset(k, args.sessions);
+                tokio::spawn(drive_session(
+                    args.addr.clone(),
+                    source.clone(),
+                    offset,
+                    args.rate,
+                    length,
+                ))
+            })
             .collect();
         let mut results = Vec::new();
         for t in tasks {
