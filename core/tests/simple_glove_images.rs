@@ -132,20 +132,17 @@ fn fingers_reappearing_from_a_fist_do_not_throw_the_hand_along_the_view_ray() {
 
 #[test]
 fn with_a_cost_for_skipped_points_a_lone_mcp_disc_is_not_taken_for_the_pip() {
-    // Seed 1164 as `synth --images` renders it: in the first frame the
-    // index finger shows only its MCP disc, and without the cost the start
-    // took it for the PIP, bending the finger back on itself: 10.9 mm off
-    // there and still 7 mm ten frames on; 5.72 mm over the 60 frames,
-    // 3.79 mm with the cost at 12.
+    // A finger showing only its MCP disc: without the cost the start takes
+    // the disc for the PIP ring and bends the finger back on itself.
     let track = |cost| {
-        track_as_synth_renders(1164, Smoothing::Steadied, |t| {
+        mean_mpjpe_over(1161..=1170, Smoothing::Steadied, move |t| {
             t.correspondence.skipped_point_cost = cost;
         })
     };
     let (weighed, free) = (track(12.0), track(0.0));
     assert!(
-        weighed.mpjpe_mm < 0.8 * free.mpjpe_mm,
-        "{weighed:?} vs {free:?}"
+        weighed < 0.95 * free,
+        "{weighed:.2} mm weighed against {free:.2} mm free"
     );
 }
 

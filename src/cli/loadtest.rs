@@ -43,7 +43,10 @@ enum Source {
     /// [`synthetic_frame`], the same for every session.
     Synthetic,
     /// A recorded sequence: session settings and its frames' JSON.
-    Sequence { settings: String, frames: Vec<serde_json::Value> },
+    Sequence {
+        settings: String,
+        frames: Vec<serde_json::Value>,
+    },
 }
 
 impl Source {
@@ -90,7 +93,9 @@ impl Source {
     /// The `k`-th frame a session starting at `offset` sends, at time `t`.
     fn frame(&self, offset: usize, k: u64, t: f64) -> Result<String, String> {
         match self {
-            Source::Synthetic => serde_json::to_string(&synthetic_frame(t)).map_err(|e| e.to_string()),
+            Source::Synthetic => {
+                serde_json::to_string(&synthetic_frame(t)).map_err(|e| e.to_string())
+            }
             Source::Sequence { frames, .. } => {
                 let i = (offset + k as usize) % frames.len();
                 let mut frame = serde_json::Map::new();

@@ -141,7 +141,9 @@ struct Outcome {
     rejected: [bool; NUM_JOINTS],
     refits: u32,
     predicted: Option<Pose>,
-    /// Whether the first fit looked wrong (then it does not teach the noise estimate).
+    /// Whether the fit is no measure of the markers' noise (then it does
+    /// not teach the noise estimate): the first fit looked wrong, or it
+    /// had no motion term.
     troubled: bool,
     /// Whether recovery moved to another basin (then the motion restarts from it).
     restarted: bool,
@@ -579,9 +581,6 @@ impl Tracker {
             _ => None,
         };
         let tries = self.acquired.map_or(0, |(_, n)| n + 1);
-        // A search spread over frames fitted frames the hand moved through:
-        // its result is no measure of the markers' noise.
-        let spread = self.acquisition.is_under_way() || self.acquired.is_some();
         let mut fit = match near_last.or_else(|| {
             let (pose, _) = self.acquired.take()?;
             Some(self.fit(&targets, None, &pose))
@@ -634,7 +633,11 @@ impl Tracker {
             self.acquired = Some((outcome.fit.pose, tries));
             return None;
         }
-        outcome.troubled = spread;
+        // Without a motion term the fit explains the markers as closely as
+        // the hand can bend (exactly, for a reference pose given as the
+        // hand): its residual is no measure of their noise, which the
+        // frames tracked after it teach instead.
+        outcome.troubled = true;
         Some(outcome)
     }
 
