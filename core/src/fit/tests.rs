@@ -37,6 +37,27 @@ fn exact_targets(hand: &HandGeometry, camera: &Camera, pose: &Pose) -> Targets {
     t
 }
 
+/// A fit of `targets` with every parameter free and no motion term.
+fn fit_free(
+    fitter: &mut Fitter,
+    config: &FitConfig,
+    hand: &HandGeometry,
+    camera: &Camera,
+    targets: &Targets,
+    start: &Pose,
+) -> FitResult {
+    let markers = MarkerModel::on_joints();
+    let problem = Problem {
+        hand,
+        markers: &markers,
+        camera,
+        targets,
+        prior: None,
+        active: &ALL_ACTIVE,
+    };
+    fitter.fit(config, &problem, start)
+}
+
 fn perturb(rng: &mut impl Rng, pose: &Pose, size: f64) -> Pose {
     let mut d = PoseDelta::zeros();
     for i in 0..NUM_PARAMS {
@@ -148,15 +169,8 @@ fn exact_markers_are_fitted_back_to_the_true_joints() {
             .unwrap();
         let truth = random_pose(&mut rng, &hand);
         let targets = exact_targets(&hand, &camera, &truth);
-        let problem = Problem {
-            hand: &hand,
-            markers: &MarkerModel::on_joints(),
-            camera: &camera,
-            targets: &targets,
-            prior: None,
-            active: &ALL_ACTIVE,
-        };
-        let fit = fitter.fit(&config, &problem, &perturb(&mut rng, &truth, 0.5));
+        let start = perturb(&mut rng, &truth, 0.5);
+        let fit = fit_free(&mut fitter, &config, &hand, &camera, &targets, &start);
         let got = forward_kinematics(&hand, &fit.pose);
         let want = forward_kinematics(&hand, &truth);
         let mpjpe = (0..NUM_JOINTS)
@@ -391,25 +405,19 @@ fn fits_share_the_budget_and_unbudgeted_work_is_neither_capped_nor_counted() {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let truth = random_pose(&mut rng, &hand);
     let targets = exact_targets(&hand, &camera, &truth);
-    let problem = Problem {
-        hand: &hand,
-        markers: &MarkerModel::on_joints(),
-        camera: &camera,
-        targets: &targets,
-        prior: None,
-        active: &ALL_ACTIVE,
-    };
     let start = perturb(&mut rng, &truth, 0.3);
+    let config = FitConfig::default();
+    let fit = |fitter: &mut Fitter| fit_free(fitter, &config, &hand, &camera, &targets, &start);
     let mut fitter = Fitter::default();
-    let free = fitter.fit(&FitConfig::default(), &problem, &start);
+    let free = fit(&mut fitter);
     assert!(free.iterations > 3, "{} iterations", free.iterations);
     fitter.set_budget(Some(3));
-    let first = fitter.fit(&FitConfig::default(), &problem, &start);
+    let first = fit(&mut fitter);
     assert_eq!((first.iterations, first.stop), (3, Stop::IterationCap));
     assert!(!fitter.has_budget());
-    let second = fitter.fit(&FitConfig::default(), &problem, &start);
+    let second = fit(&mut fitter);
     assert_eq!(second.iterations, 0);
-    let outside = fitter.unbudgeted(|f| f.fit(&FitConfig::default(), &problem, &start));
+    let outside = fitter.unbudgeted(fit);
     assert_eq!(outside.iterations, free.iterations);
     assert_eq!(fitter.spent(), 3);
 }

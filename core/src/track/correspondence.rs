@@ -649,23 +649,9 @@ impl Tracker {
         let kept = self.scratch.finger_choices;
         self.assign_by_reach();
         let mut targets = self.choose(None);
-        let Tracker {
-            scratch,
-            hand,
-            marker_model,
-            camera,
-            ..
-        } = self;
         // Only a search this frame can pay for in full: a finger's
         // candidates sorted afresh hold for this frame alone.
-        let Some(mut fit) = start::Search::default().advance(
-            &mut scratch.fitter,
-            &scratch.fit_config,
-            hand,
-            marker_model,
-            camera,
-            &targets,
-        ) else {
+        let Some(mut fit) = self.advance(&mut start::Search::default(), &targets) else {
             self.restore_finger_choices(&kept);
             return;
         };

@@ -492,6 +492,19 @@ impl Tracker {
         self.marker_model.see_occluders(&self.hand, &kin);
     }
 
+    /// Goes on with `search` on `targets` within the frame's budget (see
+    /// [`start::Search::advance`]).
+    fn advance(&mut self, search: &mut start::Search, targets: &Targets) -> Option<FitResult> {
+        search.advance(
+            &mut self.scratch.fitter,
+            &self.scratch.fit_config,
+            &self.hand,
+            &self.marker_model,
+            &self.camera,
+            targets,
+        )
+    }
+
     /// Whether the frame's budget allows another fit.
     fn can_fit(&self) -> bool {
         self.scratch.fitter.has_budget()
@@ -587,22 +600,10 @@ impl Tracker {
         }) {
             Some(fit) => fit,
             None => {
-                let Tracker {
-                    scratch,
-                    hand,
-                    marker_model,
-                    camera,
-                    acquisition,
-                    ..
-                } = self;
-                let fit = acquisition.advance(
-                    &mut scratch.fitter,
-                    &scratch.fit_config,
-                    hand,
-                    marker_model,
-                    camera,
-                    &targets,
-                )?;
+                let mut acquisition = std::mem::take(&mut self.acquisition);
+                let found = self.advance(&mut acquisition, &targets);
+                self.acquisition = acquisition;
+                let fit = found?;
                 if !self.can_fit() {
                     // What follows the search is worth a frame of its own.
                     self.acquired = Some((fit.pose, 0));
@@ -987,22 +988,10 @@ impl Tracker {
         if !from_scratch {
             return false;
         }
-        let Tracker {
-            scratch,
-            hand,
-            marker_model,
-            camera,
-            recovery,
-            ..
-        } = self;
-        if let Some(fresh) = recovery.advance(
-            &mut scratch.fitter,
-            &scratch.fit_config,
-            hand,
-            marker_model,
-            camera,
-            &outcome.targets,
-        ) {
+        let mut recovery = std::mem::take(&mut self.recovery);
+        let found = self.advance(&mut recovery, &outcome.targets);
+        self.recovery = recovery;
+        if let Some(fresh) = found {
             outcome.refits += 1;
             if score(&fresh) < score(&best) {
                 best = fresh;
