@@ -1568,3 +1568,62 @@ async fn a_session_learns_a_hand_given_by_length_and_shows_it_for_reuse() {
     assert_eq!(view["reference_joints"].as_array().unwrap().len(), 21);
     app.shutdown().await;
 }
+
+#[tokio::test]
+async fn loadtest_streams_a_recorded_sequence_from_each_sessions_own_place() {
+    let app = spawn_app().await;
+    let dir = tempfile::tempdir().unwrap();
+    let seq = dir.path().join("seq.json");
+    let bin = env!("CARGO_BIN_EXE_glovetrack");
+    let synth = std::process::Command::new(bin)
+        .args([
+            "synth",
+            "--frames",
+            "30",
+            "--seed",
+            "3",
+            "--occlusion",
+            "-o",
+        ])
+        .arg(&seq)
+        .output()
+        .unwrap();
+    assert!(synth.status.success());
+    // A real client process, off the runtime that serves it.
+    let loadtest = |args: Vec<String>| {
+        tokio::task::spawn_blocking(move || {
+            std::process::Command::new(bin).args(args).output().unwrap()
+        })
+    };
+    let addr = app.addr.to_string();
+    let args = [
+        "loadtest",
+        "--addr",
+        &addr,
+        "--sessions",
+        "3",
+        "--rate",
+        "20",
+    ];
+    let mut with = args.map(String::from).to_vec();
+    with.extend(["--seconds", "1", "--json", "--sequence"].map(String::from));
+    with.push(seq.to_string_lossy().into_owned());
+    let out = loadtest(with).await.unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(summary["errors"], 0, "{summary}");
+    assert!(summary["descriptors"].as_u64().unwrap() >= 40, "{summary}");
+    // A file without marker frames is a one-line input error.
+    let empty = dir.path().join("empty.json");
+    std::fs::write(&empty, r#"{"camera": {"fx": 500, "fy": 500, "cx": 320, "cy": 240, "width": 640, "height": 480}, "frames": []}"#).unwrap();
+    let mut without = args.map(String::from).to_vec();
+    without.extend(["--sequence".into(), empty.to_string_lossy().into_owned()]);
+    let out = loadtest(without).await.unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no marker frames"));
+    app.shutdown().await;
+}
