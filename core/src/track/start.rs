@@ -337,3 +337,19 @@ fn depth_from_size(
         (model / image).sqrt().clamp(0.05, 20.0)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_search_counts_every_start_orientation_and_they_are_distinct() {
+        let all: Vec<_> = start_orientations().collect();
+        assert_eq!(all.len(), ORIENTATIONS);
+        for (i, a) in all.iter().enumerate() {
+            for b in &all[i + 1..] {
+                assert!(a.angle_to(b) > 0.1);
+            }
+        }
+    }
+}
