@@ -60,16 +60,10 @@ pub struct Stabilisers {
     /// toward [`Self::hidden_thumb_target`]. Its rings go all round a
     /// finger, so one that shows none of them is most likely curled behind
     /// the hand; with only its past to go by it would hold whatever shape it
-    /// was last seen in. On rendered frames (seeds 911–918, 640×480) a
-    /// weight of 5 on the fingers took MPJPE from 9.9 to 8.6 mm and the
-    /// hidden fingers' PIP error from 22° to 11° (2 and 12 did less); the
-    /// thumb's pull then took it to 8.0 mm (1280×720, seeds 911–914: 9.6 →
-    /// 8.9 → 8.4 mm). Marker lists whose markers name only their finger
+    /// was last seen in. Marker lists whose markers name only their finger
     /// (the simple glove) are exempt ([`crate::fit::Targets::not_hidden`]):
-    /// there the correspondence, not the frame, leaves points empty, and
-    /// with the fingers it showed no candidates of pulled, its exact marker
-    /// lists went 6.5 → 15.0 mm (seeds 915–918). The simple glove's image
-    /// frames are not: pulled, 16 of its renders went 15.4 → 11.0 mm.
+    /// there the correspondence, not the frame, leaves points empty. The
+    /// simple glove's image frames are not.
     pub hidden_curl: f64,
     /// MCP, PIP and DIP flexion (radians) a hidden finger curls toward: a
     /// loose fist, its DIP at about ⅔ of its PIP.
@@ -101,12 +95,7 @@ impl Default for Stabilisers {
 pub struct FitConfig {
     /// Marker position noise, pixels (one standard deviation).
     pub marker_sigma_px: f64,
-    /// Loss on marker residuals. At Cauchy 2 σ instead of 4 the simple
-    /// glove's tuning renders (640×480, 60 frames, seeds 1101–1164 /
-    /// 1201–1264 / 1301–1364) gave 8.09 / 8.12 / 8.00 mm against 8.18 /
-    /// 8.02 / 7.88 (9.02 / 8.89 / 9.05 → 8.61 / 8.67 / 8.26 before the
-    /// palm's discs weighed more, with one held-out render then running
-    /// away along the view ray).
+    /// Loss on marker residuals.
     pub robust_loss: RobustLoss,
     /// Weight of a range-limit violation, per radian outside the range.
     pub limit_weight: f64,

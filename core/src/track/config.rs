@@ -61,12 +61,7 @@ pub struct DepthSmoothingConfig {
     /// than three palm points (wrist, thumb CMC, MCPs) counts its depth as
     /// this many times less certain: its few finger markers fix the depth
     /// only through the fingers' curl, which they leave free, so a fit can
-    /// shrink the curl for the depth and ride its own motion away. On the
-    /// simple glove's tuning renders (640×480, seeds 1101–1164 and
-    /// 1201–1264, 60 frames; 2 % of frames unanchored) MPJPE went 9.14 and
-    /// 9.09 → 9.02 and 8.89 mm (10: 9.03 and 9.04); on labelled markers the
-    /// same rule cost 0.58 mm on noisy fast occluded lists (seeds 911–914),
-    /// where the DIP markers fix the curl.
+    /// shrink the curl for the depth and ride its own motion away.
     pub unanchored_scale: f64,
     /// Spectral density of the depth's acceleration, m²/s³.
     pub acceleration: f64,
@@ -75,15 +70,8 @@ pub struct DepthSmoothingConfig {
     /// A depth farther from the filter's prediction than this many standard
     /// deviations of the difference counts as if it were only that far (its
     /// variance is widened to match), so one runaway fit that explains its
-    /// few markers closely cannot drag the frames before it after it. On a
-    /// 640×480 simple-glove render (seed 1106) a last frame 0.2 m too near,
-    /// at a σ of 1.2 cm, took the six before it from ≤ 1 cm to up to 0.19 m
-    /// off; at 2 MPJPE went 17.97 → 12.20 mm. On the tuning renders
-    /// (640×480: seeds 1101–1132 and 971–986, both gloves, 60 frames; seeds
-    /// 911–918 and 991–1002, 200 frames; 1280×720 simple, seeds 1101–1132)
-    /// no set's mean got worse and 10.73 → 10.47, 8.52 → 8.45, 11.58 → 11.43
-    /// mm improved (3 of the 200-frame renders worse, by up to 0.56 mm; a
-    /// gate of 3: 10.49, 8.49, 11.43; 5: 10.61, 8.48, 11.44). 0 turns it off.
+    /// few markers closely cannot drag the frames before it after it. 0
+    /// turns it off.
     pub outlier_gate: f64,
 }
 
@@ -107,18 +95,9 @@ impl Default for DepthSmoothingConfig {
 /// constant-velocity Kalman filter and Rauch–Tung–Striebel pass, each
 /// frame measured as well as that frame's markers and constraints alone
 /// determine the angle (the fit's curvature, without the motion term).
-/// Tuning renders (60 frames, seeds 1101–1132): 640×480 simple glove 10.28
-/// → 9.28 mm, unique glove 8.20 → 7.14, 1280×720 simple 11.32 → 10.27;
-/// seeds 1201–1264 10.12 → 9.09; their exact marker lists 6.30 → 5.57
-/// (simple) and 3.65 → 2.78 mm (unique). Marker lists of seeds 911–914 (300
-/// frames): exact with occlusion 3.22 → 2.22 mm (1280×720: 3.05 → 2.06),
-/// 2 px noise with fast motion 10.53 → 10.58, the same with occlusion
-/// 12.80 → 12.12. Where every marker is seen and noisy it can lose: each
-/// angle is steadied alone while the frame's fit had traded angle against
-/// orientation error (a slow tour with 2 px noise: 4.83 → 5.15 mm). The
-/// orientation is left as tracked: its quaternion's components steadied by
-/// the fit's own orientation variance moved these by 0.07 mm or less, and
-/// with four times that variance fast noisy motion lost 0.5 mm.
+/// Where every marker is seen and noisy it can lose: each angle is
+/// steadied alone while the frame's fit had traded angle against
+/// orientation error. The orientation is left as tracked.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct AngleSmoothingConfig {
@@ -143,12 +122,7 @@ pub struct AngleSmoothingConfig {
     /// Weight of the hidden-curl pull ([`crate::fit::Stabilisers::hidden_curl`],
     /// 5 in the fit) in what a frame counts as measured: the curl is a
     /// guess at where a hidden finger went, and a recording has the frames
-    /// that saw it. Tuning sets, 5 (the fit's) against 2: 640×480 simple
-    /// glove renders 9.39 → 9.28 mm and 9.15 → 9.09 (seeds 1201–1264),
-    /// unique 7.50 → 7.14, 1280×720 simple 10.20 → 10.27; marker lists with
-    /// occlusion 2.65 → 2.22 (seeds 911–914) and 3.21 → 2.78 mm (unique,
-    /// 1101–1132). 0 gave 1.98 and 2.56 mm on the lists, but 10.53 mm at
-    /// 1280×720.
+    /// that saw it.
     pub hidden_curl: f64,
 }
 
@@ -176,9 +150,7 @@ pub struct ProportionsConfig {
     /// ... from markers on the glove's surface (image detections) too. Off:
     /// what their keyframes leave unexplained is mostly the marker model's
     /// error, which a fit of 17 factors to 8 keyframes takes for
-    /// proportions. On 640×480 renders (seeds 911–918) learning cost 1.9 mm
-    /// with the true proportions assumed (9.8 → 11.8 mm) and gained 0.8 mm
-    /// of 17.4 with a hand 5 % off; give such a hand's measurements instead.
+    /// proportions; give such a hand's measurements instead.
     pub learn_from_images: bool,
     /// Keyframes before the first fit; each later fit waits for twice as many.
     pub first_fit_keyframes: usize,
@@ -314,18 +286,10 @@ pub struct CorrespondenceConfig {
     /// this distance of the point's projection (millimetres at the hand's
     /// depth); farther ones are left out as spurious. 0 (the default) sets
     /// no bound. Without it a finger-coloured blob across the frame is
-    /// forced onto the finger whenever the finger has a point to spare (a
-    /// render's thumb held its tip on its MCP marker for 25 frames after one
-    /// such frame), so it suits scenes with clutter in the glove's colours:
-    /// on noisy fast simple-glove lists with spurious markers and occlusion
-    /// (seeds 911–914) MPJPE went 31.35 mm without it → 30.90 at 120 mm,
-    /// 25.46 at 80, 26.83 at 60, 30.11 at 40 (at 80 better on three of the
-    /// four, the fourth equal). It is off by default because a finger the
-    /// prediction has wrong by more than the gate cannot get its markers
-    /// back: on a render where a finger reappears from a fist (seed 1240)
-    /// 80 mm took MPJPE from 5.7 to 17.5 mm, and the simple glove's tuning
-    /// renders (seeds 1101–1164 / 1201–1264) went 9.02 / 8.89 → 9.05 /
-    /// 9.18 mm.
+    /// forced onto the finger whenever the finger has a point to spare, so
+    /// it suits scenes with clutter in the glove's colours. It is off by
+    /// default because a finger the prediction has wrong by more than the
+    /// gate cannot get its markers back.
     pub gate_mm: f64,
     /// Cost (in squared marker σ) of each point the fitted hand would show
     /// but that has no marker; 0 turns off reasoning about hidden points.
@@ -334,28 +298,10 @@ pub struct CorrespondenceConfig {
     /// an assignment that leaves a point without a candidate while a point
     /// farther out on the finger takes one — a seen tip with its PIP
     /// hidden — and such a best assignment is always weighed against the
-    /// others by tentative fits. A finger hides its tip long before its PIP:
-    /// on the simple glove's tuning renders (640×480, seeds 1101–1164 and
-    /// 1201–1264) the truth showed a tip without its PIP in 1–4 % of finger
-    /// frames and a PIP without its tip in 22–47 %, yet without this cost
-    /// the tracker chose "tip seen, PIP hidden" 2159 times and was wrong in
-    /// 1138 of them. There MPJPE went 9.02 / 8.89 → 8.88 / 8.71 mm (4: 8.87 /
-    /// 8.79; 30: 9.10 / 8.90), at 1280×720 (seeds 1101–1132) 10.28 → 9.72,
-    /// and the frames with a swapped marker fell from 1390 to 489. Exact
-    /// occluded lists (seeds 911–914): 4.33 → 3.95 mm, with DIP markers
-    /// 3.26 → 3.07. Off (0) by default for now: at 4, 12 and 30 it sends
-    /// render 1240 (its test guards the hand against runaways along the
-    /// view ray) from 5.6 to 15.7–19.5 mm. The cost does not cause that
-    /// runaway; it only changes which way the sequence falls. From frame 43
-    /// the hand recedes, seen only by finger markers, and both settings fit
-    /// them to 0.1–1 px at depths 4–6 cm wrong. Without the cost it happens
-    /// to come back at frame 49, with it it does not. With the palm's discs
-    /// weighed ([`CorrespondenceConfig::image_disc_weight`]) 12 gives
-    /// 8.05 / 7.88 / 7.54 mm against 8.18 / 8.02 / 7.88 (seeds 1101–1164 /
-    /// 1201–1264 / 1301–1364), exact occluded lists (1101–1164) 6.34 →
-    /// 5.42, lists with dropped or spurious markers better too, but lists
-    /// with 1.5 px noise, spurious and dropped markers together (1101–1116)
-    /// 31.30 → 37.70 mm, three of 16 running away.
+    /// others by tentative fits. A finger hides its tip long before its PIP,
+    /// yet without this cost the tracker often chose "tip seen, PIP
+    /// hidden". Off (0) by default for now: with noise, spurious and
+    /// dropped markers together some lists then run away along the view ray.
     pub skipped_point_cost: f64,
     /// Markers that name only their finger: let a finger's assignment leave
     /// one candidate out as spurious (beyond those the counts force) when
@@ -365,32 +311,20 @@ pub struct CorrespondenceConfig {
     pub leave_out_spurious: bool,
     /// Weight of a wrist band found in an image, times its score: its
     /// centroid moves with the light (the band's dim side is not told from
-    /// grey) and with what the hand hides of it, 1.5–2 px on 640×480 and
-    /// 1280×720 renders where a ring's moves 0.5 px and a disc's 0.1 px.
-    /// Tuning renders (seeds 911–918 and 911–914 at 1280×720): 1 gives
-    /// 10.2 and 9.9 mm, 0.3 gives 9.9 and 9.6 mm, 0.1 gives 10.7 and 9.6 mm.
+    /// grey) and with what the hand hides of it, 1.5–2 px where a ring's
+    /// moves 0.5 px and a disc's 0.1 px.
     pub image_wrist_weight: f64,
     /// Weight, times its score, of a disc on the back of the palm (MCPs and
     /// the thumb's CMC) found in an image. A disc's centroid strays 0.1 px
-    /// where a ring's strays 0.5 px and more when bent or cut (90th
-    /// percentile 4–7 px for PIP rings at the true pose), so the discs, not
-    /// the finger markers, should say where the palm is. The weight scales
-    /// the squared residual inside the robust loss: 20 treats a disc as a
-    /// 0.22 px measurement that gives way past a pixel. Simple-glove tuning
-    /// renders (640×480, 60 frames, seeds 1101–1164 / 1201–1264 /
-    /// 1301–1364): 1 gives 9.02 / 8.89 / 9.05 mm, 6 gives 8.34 / 8.21 /
-    /// 8.14, 10 gives 8.18 / 8.22 / 8.27, 20 gives 8.18 / 8.02 / 7.88, 30
-    /// gives 8.19 / 7.99 / 7.92; unique glove (seeds 1101–1124) 7.58 → 6.90
-    /// mm at 20. All markers at 4 or 20 instead (the same fit, more sure
-    /// of itself) gives 8.98 / 8.79 and 8.89 / 8.81.
+    /// where a ring's strays 0.5 px and more when bent or cut, so the
+    /// discs, not the finger markers, should say where the palm is. The
+    /// weight scales the squared residual inside the robust loss: 20 treats
+    /// a disc as a 0.22 px measurement that gives way past a pixel.
     pub image_disc_weight: f64,
     /// Weight, times its score, of a ring the prediction shows mostly
-    /// hidden ([`crate::model::MarkerModel::ring_mostly_hidden`]). At the
-    /// true pose of 1280×720 renders (seeds 911–912) such rings' centroids
-    /// lay 3–12 px from the model's, against 0.7 px for rings seen whole
-    /// (640×480: 2–6 against 0.6 px). On 36 tuning renders (20 at 640×480,
-    /// 16 at 1280×720) 0.1 was better than 1 on 12 and 13 of them (median
-    /// −0.1 and −0.2 mm); 0.05 and 0.2 did about as well.
+    /// hidden ([`crate::model::MarkerModel::ring_mostly_hidden`]): such
+    /// rings' centroids lie several pixels from the model's, against under
+    /// a pixel for rings seen whole.
     pub mostly_hidden_ring_weight: f64,
 }
 
@@ -450,14 +384,7 @@ pub struct StatusConfig {
     /// points among them, the search from other shapes or from scratch may
     /// not move the hand's depth by more than this share (as a log ratio)
     /// of the predicted depth: a hand seen by a few PIPs and tips fits
-    /// them exactly at many depths, and one such search ran a simple-glove
-    /// render (640×480, seed 1106) from 0.62 m to 0.39 m in one frame. On
-    /// the simple-glove tuning renders (60 frames): 640×480 seeds 1101–1132
-    /// 10.47 → 10.28 mm and 1201–1264 10.31 → 10.12 mm (one render 0.13 mm
-    /// worse), 1280×720 seeds 1101–1132 11.43 → 11.32 mm, 1280×720 seeds
-    /// 1201–1264 and 640×480 seeds 971–986 unchanged. Skipping such searches
-    /// altogether did 10.28, 10.14 and 11.37 mm, but 4 of the 64 renders of
-    /// seeds 1201–1264 got worse, by up to 6.8 mm. 0 turns it off.
+    /// them exactly at many depths. 0 turns it off.
     pub unanchored_depth_jump: f64,
     /// A frame that set aside more than this share of its markers as
     /// outliers is `uncertain` (as many as it kept: `lost`).
@@ -467,11 +394,7 @@ pub struct StatusConfig {
     /// So is an RMS up to this many times the running noise estimate: a
     /// fit its refits left that far above the frame's noise explains the
     /// markers no better than a wrong pose would, and its velocity is
-    /// dropped like any `uncertain` frame's. On the tuning renders
-    /// (1280×720, seeds 911–914) the frames above 2.5 times were 14 mm off
-    /// against 7.6 mm for the rest; flagged at 4 times, MPJPE went 8.35 →
-    /// 7.85 mm with 4 % of the frames `uncertain` (2.5 times: 7.93 mm and
-    /// 5.6 %; 6 times: 8.16 mm).
+    /// dropped like any `uncertain` frame's.
     pub uncertain_noise_ratio: f64,
     /// A fit puts the hand at a depth its rings' areas contradict by more
     /// than this share (the median, over rings seen whole from the side,

@@ -375,9 +375,7 @@ impl Tracker {
         // not the frame, decides which points stay empty. A simple glove's
         // image shows the finger's rings wherever they face the camera, so
         // there a finger showing none beyond its MCP is taken for curled as
-        // on the unique glove: on 16 renders (seeds 971–986, 640×480) that
-        // took MPJPE from 15.4 to 11.0 mm, while the exact lists (seeds
-        // 911–918) went 5.8 → 12.2 mm with two of eight running away.
+        // on the unique glove; in a marker list it is not (docs/TUNING.md).
         let by_finger = self.marker_model.is_on_joints() && s.fingers.iter().any(|f| !f.is_empty());
         for finger in Finger::ALL {
             let unmarked = finger.joints()[1..].iter().all(|j| !self.marked[j.index()]);
@@ -908,9 +906,8 @@ impl Tracker {
     /// Whether `fit` leaves the markers unexplained: its RMS above
     /// `trouble_rms_mm` or `trouble_noise_ratio` times the running noise.
     /// A search that ends in such a fit has found no better place for the
-    /// hand, only another wrong one: taken, it jumped a hand whose finger
-    /// had just come out of the fist 23 cm along the view ray (a simple
-    /// glove render, seed 944).
+    /// hand, only another wrong one: taken, it can jump a hand whose finger
+    /// has just come out of the fist far along the view ray.
     pub(super) fn misfit(&self, fit: &FitResult) -> bool {
         let s = &self.config.status;
         let rms_mm = fit.rms_px * self.mm_per_px(&fit.pose);
