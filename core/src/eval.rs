@@ -169,8 +169,9 @@ impl Evaluation {
     }
 }
 
-/// The value below which a share `q` of the `sorted` values lie (nearest rank).
-fn percentile<T: Copy>(sorted: &[T], q: f64) -> Option<T> {
+/// The value below which a share `q` of the `sorted` values lie (nearest
+/// rank); `None` for no values.
+pub fn percentile<T: Copy>(sorted: &[T], q: f64) -> Option<T> {
     let i = ((sorted.len() as f64 * q) as usize).min(sorted.len().saturating_sub(1));
     sorted.get(i).copied()
 }

@@ -7,6 +7,7 @@ use std::io::Write;
 use std::time::Instant;
 
 use glovetrack_core::detect::Glove;
+use glovetrack_core::eval::percentile;
 use glovetrack_core::fit::{ALL_ACTIVE, FitConfig, Fitter, Problem, Targets};
 use glovetrack_core::model::MarkerModel;
 use glovetrack_core::synth::{self, SynthConfig};
@@ -314,12 +315,12 @@ impl Tail {
 
     fn of(costs: &mut [f64]) -> Tail {
         costs.sort_by(f64::total_cmp);
-        let at = |q: f64| costs[((costs.len() as f64 * q) as usize).min(costs.len() - 1)];
+        let at = |q| percentile(costs, q).unwrap_or(0.0);
         Tail {
-            mean: costs.iter().sum::<f64>() / costs.len() as f64,
+            mean: costs.iter().sum::<f64>() / costs.len().max(1) as f64,
             p50: at(0.5),
             p99: at(0.99),
-            max: costs[costs.len() - 1],
+            max: at(1.0),
         }
     }
 

@@ -276,9 +276,6 @@ pub struct CorrespondenceConfig {
     pub ambiguity_px: f64,
     /// At most this many tentative fits per frame.
     pub max_tentative_fits: usize,
-    /// Iteration cap of a tentative fit of one finger's assignment: the
-    /// assignments are ranked by the cost it reaches.
-    pub finger_fit_iterations: u32,
     /// A used marker farther than this from the fitted model (millimetres at
     /// the hand's depth) is set aside as an outlier and the fit redone.
     pub outlier_mm: f64,
@@ -334,7 +331,6 @@ impl Default for CorrespondenceConfig {
             ambiguity_ratio: 2.0,
             ambiguity_px: 3.0,
             max_tentative_fits: 4,
-            finger_fit_iterations: 120,
             outlier_mm: 15.0,
             gate_mm: 0.0,
             hidden_weight: 4.0,

@@ -10,7 +10,7 @@ use nalgebra::{Matrix3, Vector2, Vector3};
 
 use super::{Outcome, Tracker, start};
 use crate::descriptor::{AssignedMarker, FingerCorrespondence};
-use crate::fit::{ActiveSet, FitConfig, FitResult, Prior, Problem, RIGID, Targets};
+use crate::fit::{ActiveSet, FitResult, Prior, Problem, RIGID, Targets};
 use crate::model::{ANGLES, Finger, Joint, NUM_JOINTS, Pose};
 
 /// Candidates per finger beyond which the rest are ignored (by score).
@@ -592,15 +592,9 @@ impl Tracker {
             prior,
             active,
         };
-        let config = FitConfig {
-            max_iterations: self
-                .scratch
-                .fit_config
-                .max_iterations
-                .min(self.config.correspondence.finger_fit_iterations),
-            ..self.scratch.fit_config.clone()
-        };
-        self.scratch.fitter.fit(&config, &problem, start)
+        self.scratch
+            .fitter
+            .fit(&self.scratch.fit_config, &problem, start)
     }
 
     /// Without a prediction: each finger's candidates by their distance

@@ -69,6 +69,9 @@ fn start_orientations() -> impl Iterator<Item = UnitQuaternion<f64>> {
 /// Number of start orientations ([`start_orientations`]).
 const ORIENTATIONS: usize = 48;
 
+/// Fits of a search before its full fits: the screening and the rigid fits.
+const FULL: usize = ORIENTATIONS + SCREENED;
+
 /// A search from scratch: rigid placements from every start orientation,
 /// then full fits of the best few from each of [`START_SHAPES`]. A frame's
 /// budget may stop it after any fit; the next frame it is given goes on
@@ -105,11 +108,49 @@ impl Search {
         self.screened[0].map(|(_, pose)| pose)
     }
 
+    /// The rigid part of the search, as far as the budget allows: every
+    /// start orientation screened, then the most promising fitted to the end.
+    fn place_rigidly(
+        &mut self,
+        fitter: &mut Fitter,
+        config: &FitConfig,
+        hand: &HandGeometry,
+        markers: &MarkerModel,
+        camera: &Camera,
+        targets: &Targets,
+    ) {
+        let rigid = RigidStart::new(hand, camera, targets);
+        let mut orientations = start_orientations().skip(self.done);
+        while self.done < ORIENTATIONS && fitter.has_budget() {
+            let Some(q) = orientations.next() else {
+                break;
+            };
+            let start = rigid.start(q);
+            if let Some((cost, pose)) =
+                rigid.fit(fitter, config, markers, camera, &start, SCREEN_ITERATIONS)
+            {
+                keep_best(&mut self.screened, cost, pose);
+            }
+            self.done += 1;
+        }
+        while (ORIENTATIONS..FULL).contains(&self.done) && fitter.has_budget() {
+            let screened = self.screened[self.done - ORIENTATIONS];
+            self.done += 1;
+            let Some((_, start)) = screened else {
+                continue;
+            };
+            if let Some((cost, pose)) =
+                rigid.fit(fitter, config, markers, camera, &start, RIGID_ITERATIONS)
+            {
+                keep_best(&mut self.kept, cost, pose);
+            }
+        }
+    }
+
     /// Goes on with the search on `targets` as far as the fitter's budget
     /// allows. Returns its result once every fit is done, fitted to these
     /// targets, and is then ready for a new search; `None` while fits
     /// remain or when fewer than three points are observed.
-    #[allow(clippy::too_many_arguments)]
     pub(super) fn advance(
         &mut self,
         fitter: &mut Fitter,
@@ -134,32 +175,9 @@ impl Search {
             };
             fitter.fit(config, &problem, &placement.with_shape(shape))
         };
-        let rigid = RigidStart::new(hand, camera, targets);
-        while self.done < ORIENTATIONS && fitter.has_budget() {
-            let q = start_orientations()
-                .nth(self.done)
-                .expect("48 orientations");
-            let start = rigid.start(q);
-            if let Some((cost, pose)) =
-                rigid.fit(fitter, config, markers, camera, &start, SCREEN_ITERATIONS)
-            {
-                keep_best(&mut self.screened, cost, pose);
-            }
-            self.done += 1;
+        if self.done < FULL {
+            self.place_rigidly(fitter, config, hand, markers, camera, targets);
         }
-        while (ORIENTATIONS..ORIENTATIONS + SCREENED).contains(&self.done) && fitter.has_budget() {
-            let screened = self.screened[self.done - ORIENTATIONS];
-            self.done += 1;
-            let Some((_, start)) = screened else {
-                continue;
-            };
-            if let Some((cost, pose)) =
-                rigid.fit(fitter, config, markers, camera, &start, RIGID_ITERATIONS)
-            {
-                keep_best(&mut self.kept, cost, pose);
-            }
-        }
-        const FULL: usize = ORIENTATIONS + SCREENED;
         let fits = FULL + KEPT_PLACEMENTS * START_SHAPES.len();
         let mut latest = None;
         while (FULL..fits).contains(&self.done) && fitter.has_budget() {
@@ -218,15 +236,17 @@ impl<'a> RigidStart<'a> {
         } else {
             (*targets, START_SHAPES[1])
         };
-        let depth = depth_from_size(hand, camera, &used, &shape);
         let local = forward_kinematics(
             hand,
             &Pose::new(Vector3::zeros(), UnitQuaternion::identity(), shape),
         );
+        let (local_centre, image_centre) =
+            (centroid_of(&used, &local), centroid_ray(camera, &used));
+        let depth = depth_from_size(camera, &used, &local, &local_centre, &image_centre);
         RigidStart {
             hand,
-            centre: centroid_ray(camera, &used) * depth,
-            local_centre: centroid_of(&used, &local),
+            centre: image_centre * depth,
+            local_centre,
             used,
             shape,
         }
@@ -314,18 +334,16 @@ fn centroid_ray(camera: &Camera, targets: &Targets) -> Vector3<f64> {
 
 /// Depth at which the model's spread of the observed points matches their
 /// spread in the image (exact for a view square to the palm, a start otherwise).
+/// `local` holds the model's points at the origin, `model_centre` and
+/// `image_centre` the centroids of the observed ones ([`centroid_of`],
+/// [`centroid_ray`]).
 fn depth_from_size(
-    hand: &HandGeometry,
     camera: &Camera,
     targets: &Targets,
-    shape: &[f64; NUM_ANGLES],
+    local: &[Vector3<f64>; NUM_JOINTS],
+    model_centre: &Vector3<f64>,
+    image_centre: &Vector3<f64>,
 ) -> f64 {
-    let local = forward_kinematics(
-        hand,
-        &Pose::new(Vector3::zeros(), UnitQuaternion::identity(), *shape),
-    );
-    let model_centre = centroid_of(targets, &local);
-    let image_centre = centroid_ray(camera, targets);
     let (mut model, mut image) = (0.0, 0.0);
     for j in (0..NUM_JOINTS).filter(|j| targets.has(*j)) {
         model += (local[j] - model_centre).norm_squared();
