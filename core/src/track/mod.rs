@@ -493,14 +493,15 @@ impl Tracker {
     /// Goes on with `search` on `targets` within the frame's budget (see
     /// [`start::Search::advance`]).
     fn advance(&mut self, search: &mut start::Search, targets: &Targets) -> Option<FitResult> {
-        search.advance(
-            &mut self.scratch.fitter,
-            &self.scratch.fit_config,
-            &self.hand,
-            &self.marker_model,
-            &self.camera,
+        let problem = Problem {
+            hand: &self.hand,
+            markers: &self.marker_model,
+            camera: &self.camera,
             targets,
-        )
+            prior: None,
+            active: &ALL_ACTIVE,
+        };
+        search.advance(&mut self.scratch.fitter, &self.scratch.fit_config, &problem)
     }
 
     /// Whether the frame's budget allows another fit.

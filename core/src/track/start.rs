@@ -5,10 +5,8 @@ use nalgebra::{UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::camera::Camera;
-use crate::fit::{ALL_ACTIVE, FitConfig, FitResult, Fitter, Problem, RIGID, Targets};
-use crate::model::{
-    HandGeometry, Joint, MarkerModel, NUM_ANGLES, NUM_JOINTS, Pose, forward_kinematics,
-};
+use crate::fit::{FitConfig, FitResult, Fitter, Problem, RIGID, Targets};
+use crate::model::{HandGeometry, Joint, NUM_ANGLES, NUM_JOINTS, Pose, forward_kinematics};
 
 /// Shapes the fit starts from when it has nothing better: open, relaxed and a
 /// fist (per finger: abduction, then three flexions; thumb first).
@@ -110,16 +108,8 @@ impl Search {
 
     /// The rigid part of the search, as far as the budget allows: every
     /// start orientation screened, then the most promising fitted to the end.
-    fn place_rigidly(
-        &mut self,
-        fitter: &mut Fitter,
-        config: &FitConfig,
-        hand: &HandGeometry,
-        markers: &MarkerModel,
-        camera: &Camera,
-        targets: &Targets,
-    ) {
-        let rigid = RigidStart::new(hand, camera, targets);
+    fn place_rigidly(&mut self, fitter: &mut Fitter, config: &FitConfig, problem: &Problem) {
+        let rigid = RigidStart::new(problem.hand, problem.camera, problem.targets);
         let mut orientations = start_orientations().skip(self.done);
         while self.done < ORIENTATIONS && fitter.has_budget() {
             let Some(q) = orientations.next() else {
@@ -127,7 +117,7 @@ impl Search {
             };
             let start = rigid.start(q);
             if let Some((cost, pose)) =
-                rigid.fit(fitter, config, markers, camera, &start, SCREEN_ITERATIONS)
+                rigid.fit(fitter, config, problem, &start, SCREEN_ITERATIONS)
             {
                 keep_best(&mut self.screened, cost, pose);
             }
@@ -139,44 +129,33 @@ impl Search {
             let Some((_, start)) = screened else {
                 continue;
             };
-            if let Some((cost, pose)) =
-                rigid.fit(fitter, config, markers, camera, &start, RIGID_ITERATIONS)
+            if let Some((cost, pose)) = rigid.fit(fitter, config, problem, &start, RIGID_ITERATIONS)
             {
                 keep_best(&mut self.kept, cost, pose);
             }
         }
     }
 
-    /// Goes on with the search on `targets` as far as the fitter's budget
-    /// allows. Returns its result once every fit is done, fitted to these
-    /// targets, and is then ready for a new search; `None` while fits
+    /// Goes on with the search for `problem`'s targets (its full fits are
+    /// `problem` as given, without a motion term) as far as the fitter's
+    /// budget allows. Returns its result once every fit is done, fitted to
+    /// these targets, and is then ready for a new search; `None` while fits
     /// remain or when fewer than three points are observed.
     pub(super) fn advance(
         &mut self,
         fitter: &mut Fitter,
         config: &FitConfig,
-        hand: &HandGeometry,
-        markers: &MarkerModel,
-        camera: &Camera,
-        targets: &Targets,
+        problem: &Problem,
     ) -> Option<FitResult> {
-        if targets.count() < 3 {
+        if problem.targets.count() < 3 {
             *self = Search::default();
             return None;
         }
         let full = |placement: &Pose, shape: &[f64; NUM_ANGLES], fitter: &mut Fitter| {
-            let problem = Problem {
-                hand,
-                markers,
-                camera,
-                targets,
-                prior: None,
-                active: &ALL_ACTIVE,
-            };
-            fitter.fit(config, &problem, &placement.with_shape(shape))
+            fitter.fit(config, problem, &placement.with_shape(shape))
         };
         if self.done < FULL {
-            self.place_rigidly(fitter, config, hand, markers, camera, targets);
+            self.place_rigidly(fitter, config, problem);
         }
         let fits = FULL + KEPT_PLACEMENTS * START_SHAPES.len();
         let mut latest = None;
@@ -209,18 +188,17 @@ impl Search {
 
 /// What the rigid placements of one frame share: the points they fit and
 /// where the model's centroid of them goes.
-struct RigidStart<'a> {
-    hand: &'a HandGeometry,
+struct RigidStart {
     used: Targets,
     shape: [f64; NUM_ANGLES],
     centre: Vector3<f64>,
     local_centre: Vector3<f64>,
 }
 
-impl<'a> RigidStart<'a> {
+impl RigidStart {
     /// The palm points when at least four show (in the open shape), else
     /// every point (in a relaxed shape).
-    fn new(hand: &'a HandGeometry, camera: &Camera, targets: &Targets) -> RigidStart<'a> {
+    fn new(hand: &HandGeometry, camera: &Camera, targets: &Targets) -> RigidStart {
         let mut palm = Targets::default();
         for j in Joint::ALL
             .into_iter()
@@ -244,7 +222,6 @@ impl<'a> RigidStart<'a> {
             (centroid_of(&used, &local), centroid_ray(camera, &used));
         let depth = depth_from_size(camera, &used, &local, &local_centre, &image_centre);
         RigidStart {
-            hand,
             centre: image_centre * depth,
             local_centre,
             used,
@@ -264,8 +241,7 @@ impl<'a> RigidStart<'a> {
         &self,
         fitter: &mut Fitter,
         config: &FitConfig,
-        markers: &MarkerModel,
-        camera: &Camera,
+        problem: &Problem,
         start: &Pose,
         iterations: u32,
     ) -> Option<(f64, Pose)> {
@@ -274,12 +250,9 @@ impl<'a> RigidStart<'a> {
             ..config.clone()
         };
         let problem = Problem {
-            hand: self.hand,
-            markers,
-            camera,
             targets: &self.used,
-            prior: None,
             active: &RIGID,
+            ..*problem
         };
         let fit = fitter.fit(&rigid_config, &problem, start);
         (fit.pose.position.z > 0.0).then_some((fit.cost.total(), fit.pose))
