@@ -1627,3 +1627,130 @@ async fn loadtest_streams_a_recorded_sequence_from_each_sessions_own_place() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("no marker frames"));
     app.shutdown().await;
 }
+
+#[tokio::test]
+async fn a_session_answers_in_its_layout_and_a_request_may_ask_for_another() {
+    let app = spawn_app().await;
+    let r = app
+        .http
+        .post(app.url("/v1/sessions"))
+        .json(&json!({"camera": Camera::vga(), "layout": "webxr"}))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 201);
+    let id = r.json::<Value>().await.unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let d: Value = app.post_frame(&id, &frame(0.0)).await.json().await.unwrap();
+    assert_eq!(d["layout"], "webxr");
+    assert_eq!(d["joints"].as_array().unwrap().len(), 25);
+    assert_eq!(d["joints"][24]["name"], "pinky-finger-tip");
+    assert_eq!(d["frame"], 0);
+    let asked = |layout: &str, t: f64| {
+        let url = app.url(&format!("/v1/sessions/{id}/frames?layout={layout}"));
+        let request = app.http.post(url).json(&frame(t));
+        async move { request.send().await.unwrap() }
+    };
+    let d: Value = asked("openxr", 0.033).await.json().await.unwrap();
+    assert_eq!(
+        (d["layout"].clone(), d["joints"][0]["name"].clone()),
+        (json!("openxr"), json!("palm"))
+    );
+    assert!(d["joints"][1]["linear_velocity"].is_array());
+    let d: Value = asked("native", 0.066).await.json().await.unwrap();
+    assert_descriptor(&d);
+    assert_eq!(d["orientations"].as_array().unwrap().len(), 21);
+    assert_problem(asked("bvh", 0.1).await, 422, "whole recording").await;
+    assert_eq!(asked("fbx", 0.1).await.status(), 400);
+    // The stream takes its layout from the URL too.
+    let url = format!("ws://{}/v1/sessions/{id}/stream?layout=mediapipe", app.addr);
+    let mut ws = tokio_tungstenite::connect_async(url.as_str())
+        .await
+        .unwrap()
+        .0;
+    assert_eq!(next_json(&mut ws).await["layout"], "mediapipe");
+    ws.send(Message::Text(frame(0.2).to_string().into()))
+        .await
+        .unwrap();
+    let m = next_json(&mut ws).await;
+    assert_eq!(m["type"], "descriptor");
+    assert_eq!(m["layout"], "mediapipe");
+    assert_eq!(m["landmarks"].as_array().unwrap().len(), 21);
+    assert_eq!(m["handedness"][0]["categoryName"], "Right");
+    assert!(m["seq"].is_u64());
+    let r = app
+        .http
+        .post(app.url("/v1/sessions"))
+        .json(&json!({"camera": Camera::vga(), "layout": "csv"}))
+        .send()
+        .await
+        .unwrap();
+    assert_problem(r, 422, "whole recording").await;
+    app.shutdown().await;
+}
+
+#[tokio::test]
+async fn a_finished_job_downloads_in_every_layout() {
+    let app = spawn_app().await;
+    let frames: Vec<Value> = (0..12).map(|i| frame(i as f64 / 30.0)).collect();
+    let sequence = json!({"camera": Camera::vga(), "frames": frames}).to_string();
+    let native = job_descriptors(&app, &sequence, "?causal=true").await;
+    assert_eq!(native.len(), 12);
+    let r = app
+        .http
+        .post(app.url("/v1/sequences?causal=true"))
+        .header("content-type", "application/json")
+        .body(sequence)
+        .send()
+        .await
+        .unwrap();
+    let job = r.json::<Value>().await.unwrap()["job"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    wait_for_job(&app, &job).await;
+    let download = |layout: &str| {
+        let url = app.url(&format!("/v1/jobs/{job}/descriptors?layout={layout}"));
+        let request = app.http.get(url);
+        async move {
+            let r = request.send().await.unwrap();
+            assert_eq!(r.status(), 200);
+            let media = r.headers()["content-type"].to_str().unwrap().to_string();
+            (media, r.text().await.unwrap())
+        }
+    };
+    for (layout, joints) in [("webxr", 25), ("openxr", 26)] {
+        let (media, text) = download(layout).await;
+        assert_eq!(media, "application/jsonl");
+        let lines: Vec<Value> = text
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        assert_eq!(lines.len(), 12);
+        for (line, d) in lines.iter().zip(&native) {
+            assert_eq!(
+                (&line["frame"], &line["layout"]),
+                (&d["frame"], &json!(layout))
+            );
+            assert_eq!(line["joints"].as_array().unwrap().len(), joints);
+            // The wrist, in the camera's XR frame.
+            let wrist = &line["joints"][joints - 25]["position"];
+            for (k, sign) in [1.0, -1.0, -1.0].into_iter().enumerate() {
+                let want = sign * d["joints"][0][k].as_f64().unwrap();
+                assert!((wrist[k].as_f64().unwrap() - want).abs() < 1e-9);
+            }
+        }
+    }
+    let (media, bvh) = download("bvh").await;
+    assert_eq!(media, "application/x-bvh");
+    assert!(bvh.starts_with("HIERARCHY\nROOT wrist"), "{bvh}");
+    assert!(bvh.contains("Frames: 12\n"));
+    assert_eq!(bvh.matches("End Site").count(), 5);
+    let (media, csv) = download("csv").await;
+    assert!(media.starts_with("text/csv"));
+    assert_eq!(csv.lines().count(), 13);
+    assert!(csv.starts_with("frame,t,status,handedness,wrist_x"));
+    app.shutdown().await;
+}

@@ -6,8 +6,10 @@ use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use serde::ser::SerializeMap;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
+use crate::camera::Camera;
 use crate::model::{
-    ANGLE_NAMES, Finger, Handedness, Joint, NUM_ANGLES, NUM_JOINTS, Pose, angle_index,
+    ANGLE_NAMES, Finger, HandGeometry, Handedness, Joint, Kinematics, NUM_ANGLES, NUM_JOINTS, Pose,
+    PoseDelta, angle_index,
 };
 
 /// How far a frame's fit can be trusted.
@@ -178,6 +180,16 @@ pub struct Descriptor {
     pub joints: [[f64; 3]; NUM_JOINTS],
     /// Their projections, pixels.
     pub projected: [[f64; 2]; NUM_JOINTS],
+    /// Per point, the frame of the bone that leaves it toward the tip (at a
+    /// tip the last bone's, at the wrist the hand's, `params.orientation`)
+    /// as a unit quaternion `[w, x, y, z]` in the camera frame: x along the
+    /// bone, y out of the back of the hand (the thumb's nail side), z = x × y.
+    #[serde(default)]
+    pub orientations: [[f64; 4]; NUM_JOINTS],
+    /// Per point, how fast it and its frame move as the tracker's motion
+    /// state has it (zero when the hand is lost).
+    #[serde(default)]
+    pub velocities: Velocities,
     pub params: Params,
     /// Points whose marker took part in the fit.
     pub used: Vec<Joint>,
@@ -192,6 +204,56 @@ pub struct Descriptor {
     /// every marker names its point.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub correspondence: Vec<FingerCorrespondence>,
+}
+
+/// Velocities of the 21 points and their frames, camera frame.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Velocities {
+    /// m/s per point.
+    pub linear: [[f64; 3]; NUM_JOINTS],
+    /// rad/s per point's frame (see [`Descriptor::orientations`]).
+    pub angular: [[f64; 3]; NUM_JOINTS],
+}
+
+impl Velocities {
+    /// The velocities of `kinematics`' points as the parameters move at `rate`.
+    pub fn of(kinematics: &Kinematics, rate: &PoseDelta) -> Velocities {
+        let both = kinematics.joint_velocities(rate);
+        Velocities {
+            linear: both.map(|(v, _)| v.into()),
+            angular: both.map(|(_, w)| w.into()),
+        }
+    }
+
+    /// The same motion with time running the other way.
+    pub fn reversed(&self) -> Velocities {
+        let flip = |a: [[f64; 3]; NUM_JOINTS]| a.map(|v| v.map(|x| -x));
+        Velocities {
+            linear: flip(self.linear),
+            angular: flip(self.angular),
+        }
+    }
+}
+
+impl Descriptor {
+    /// Puts the descriptor's hand in `pose`: parameters, points, projections
+    /// and frames. The velocities are the caller's (see [`Velocities::of`]).
+    pub fn set_pose(&mut self, hand: &HandGeometry, camera: &Camera, pose: &Pose) -> Kinematics {
+        let mut kinematics = Kinematics::default();
+        kinematics.update(hand, pose);
+        let points = &kinematics.points;
+        self.params = Params::from_pose(pose);
+        self.joints = points.map(|p| [p.x, p.y, p.z]);
+        self.projected = points.map(|p| {
+            let uv = camera.project(&p);
+            [uv.x, uv.y]
+        });
+        self.orientations = kinematics.joint_rotations().map(|r| {
+            let q = UnitQuaternion::from_rotation_matrix(&r);
+            [q.w, q.i, q.j, q.k]
+        });
+        kinematics
+    }
 }
 
 /// How one finger's candidates were sorted onto the points the glove marks

@@ -11,9 +11,10 @@ pub use camera::Camera;
 pub use model::{Finger, HandGeometry, Handedness, Joint, Pose};
 pub mod descriptor;
 pub mod json;
+pub mod layout;
 pub mod sequence;
 
-pub use descriptor::{Descriptor, Params, PerAngle, Quality, Status};
+pub use descriptor::{Descriptor, Params, PerAngle, Quality, Status, Velocities};
 pub use sequence::{Frame, InputError, Label, Marker, Observation, Sequence};
 pub mod detect;
 pub mod eval;

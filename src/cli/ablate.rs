@@ -117,7 +117,8 @@ pub fn run(args: AblateArgs) -> Result<(), CliError> {
                 hand.clone(),
                 config.clone(),
                 super::track::smoothing(true, false),
-            )?;
+            )?
+            .0;
             for (d, f) in descriptors.iter().zip(&seq.frames) {
                 if let Some(truth) = &f.truth {
                     total.add(d, truth);

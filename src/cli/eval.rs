@@ -52,6 +52,7 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
                     config.clone(),
                     super::track::smoothing(args.causal, args.smooth),
                 )?
+                .0
             }
         };
         if descriptors.len() != seq.frames.len() {

@@ -3,7 +3,8 @@
 use std::io::{BufWriter, IsTerminal, Write};
 use std::path::PathBuf;
 
-use glovetrack_core::track::{Smoothing, track_recording};
+use glovetrack_core::layout::{Layout, shape, write_recording};
+use glovetrack_core::track::{Smoothing, track_recording_and_hand};
 use glovetrack_core::{Descriptor, HandGeometry, Sequence, TrackerConfig};
 
 use crate::io::FrameSources;
@@ -27,6 +28,18 @@ pub struct TrackArgs {
     /// whole recording, so output starts once every frame is tracked.
     #[arg(long)]
     pub causal: bool,
+    /// Output layout: `native` descriptors, `webxr`, `openxr` or
+    /// `mediapipe` (one JSON document a line), or the whole recording as
+    /// `bvh` or `csv`.
+    #[arg(long, default_value = "native", value_parser = parse_layout)]
+    pub layout: Layout,
+}
+
+fn parse_layout(name: &str) -> Result<Layout, String> {
+    Layout::from_name(name).ok_or_else(|| {
+        let names: Vec<&str> = Layout::ALL.iter().map(|l| l.name()).collect();
+        format!("one of {}", names.join(", "))
+    })
 }
 
 impl TrackArgs {
@@ -46,15 +59,10 @@ pub fn run(args: TrackArgs) -> Result<(), CliError> {
     let config = crate::io::read_tracker_config(args.config.as_deref())?;
     let frames = crate::io::frame_sources(&seq, &args.sequence)?;
     let mut out = BufWriter::new(std::io::stdout().lock());
-    let write = |out: &mut BufWriter<_>, descriptor: &Descriptor| -> Result<(), CliError> {
-        serde_json::to_writer(&mut *out, descriptor).map_err(|e| CliError::Other(e.to_string()))?;
-        out.write_all(b"\n")?;
-        Ok(())
-    };
-    if args.smoothing() != Smoothing::Causal {
-        for descriptor in track_all(&seq, &frames, hand, config, args.smoothing())? {
-            write(&mut out, &descriptor)?;
-        }
+    let layout = args.layout;
+    if args.smoothing() != Smoothing::Causal || layout.is_recording() {
+        let (descriptors, hand) = track_all(&seq, &frames, hand, config, args.smoothing())?;
+        out.write_all(&write_recording(&descriptors, layout, &seq.camera, &hand))?;
         out.flush()?;
         return Ok(());
     }
@@ -63,7 +71,10 @@ pub fn run(args: TrackArgs) -> Result<(), CliError> {
     let total = seq.frames.len();
     for (i, frame) in seq.frames.iter().enumerate() {
         let observations = frames.observations(i, frame)?;
-        write(&mut out, &tracker.track(frame.t, &observations))?;
+        let descriptor = tracker.track(frame.t, &observations);
+        serde_json::to_writer(&mut out, &shape(&descriptor, layout, &seq.camera))
+            .map_err(|e| CliError::Other(e.to_string()))?;
+        out.write_all(b"\n")?;
         if progress && (i % 100 == 99 || i + 1 == total) {
             eprint!("\rframe {}/{total}", i + 1);
         }
@@ -75,14 +86,15 @@ pub fn run(args: TrackArgs) -> Result<(), CliError> {
     Ok(())
 }
 
-/// Tracks every frame of a sequence in memory.
+/// Tracks every frame of a sequence in memory; also gives the hand as the
+/// tracker ended with it.
 pub fn track_all(
     seq: &Sequence,
     frames: &FrameSources,
     hand: HandGeometry,
     config: TrackerConfig,
     smoothing: Smoothing,
-) -> Result<Vec<Descriptor>, CliError> {
+) -> Result<(Vec<Descriptor>, HandGeometry), CliError> {
     let observed = seq
         .frames
         .iter()
@@ -90,5 +102,5 @@ pub fn track_all(
         .map(|(i, frame)| Ok((frame.t, frames.observations(i, frame)?)))
         .collect::<Result<Vec<_>, CliError>>()?;
     let tracker = frames.tracker(seq, hand, config);
-    Ok(track_recording(&tracker, &observed, smoothing))
+    Ok(track_recording_and_hand(&tracker, &observed, smoothing))
 }

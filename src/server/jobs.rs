@@ -7,10 +7,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
+use glovetrack_core::layout::{Layout, write_recording};
 use glovetrack_core::track::{
     PassFrame, Smoothing, combine_passes, reversed_time, steady_recording,
 };
-use glovetrack_core::{Descriptor, Observation, Tracker};
+use glovetrack_core::{Camera, Descriptor, HandGeometry, Observation, Tracker};
 use serde::Serialize;
 use utoipa::ToSchema;
 
@@ -60,6 +61,8 @@ pub struct JobInput {
 /// One uploaded sequence being fitted.
 pub struct Job {
     pub id: String,
+    /// The sequence's camera, for the layouts that need it.
+    camera: Camera,
     frames: usize,
     /// Frame fits the job needs: one per frame, two when smoothed.
     work: usize,
@@ -73,6 +76,8 @@ struct Progress {
     done: usize,
     /// Descriptors so far, one JSON document per line.
     lines: Vec<u8>,
+    /// The hand as the tracker ended with it, once done (for BVH).
+    hand: Option<HandGeometry>,
     error: Option<String>,
     finished: Option<Instant>,
 }
@@ -98,11 +103,29 @@ impl Job {
         }
     }
 
-    /// The descriptors as JSON Lines once done; 409 before.
-    pub fn descriptors(&self) -> Result<Vec<u8>, ApiError> {
+    /// The descriptors in `layout` once done, with their media type: JSON
+    /// Lines, or for a recording layout one BVH or CSV document; 409 before.
+    pub fn descriptors(&self, layout: Layout) -> Result<(&'static str, Vec<u8>), ApiError> {
         let p = lock(&self.progress);
         match p.state {
-            JobState::Done => Ok(p.lines.clone()),
+            JobState::Done if layout == Layout::Native => {
+                Ok((layout.media_type(), p.lines.clone()))
+            }
+            JobState::Done => {
+                let descriptors = p
+                    .lines
+                    .split(|b| *b == b'\n')
+                    .filter(|line| !line.is_empty())
+                    .map(serde_json::from_slice::<Descriptor>)
+                    .collect::<Result<Vec<_>, _>>()
+                    .map_err(|e| ApiError::Internal(e.to_string()))?;
+                let hand = p.hand.clone().ok_or_else(|| {
+                    ApiError::Internal(format!("job {} is done without a hand", self.id))
+                })?;
+                drop(p);
+                let body = write_recording(&descriptors, layout, &self.camera, &hand);
+                Ok((layout.media_type(), body))
+            }
             JobState::Failed => Err(ApiError::Conflict(format!(
                 "job {} failed: {}",
                 self.id,
@@ -248,6 +271,7 @@ fn step(job: Arc<Job>, mut run: Run, lane: Arc<Lane>) {
                 return job.finish(JobState::Failed, Some(e.to_string()));
             }
         }
+        lock(&job.progress).hand = Some(run.tracker.hand().clone());
         return job.finish(JobState::Done, None);
     }
     let next_job = job.clone();
@@ -310,6 +334,7 @@ impl JobRegistry {
         };
         let job = Arc::new(Job {
             id: id.clone(),
+            camera: run.tracker.camera().clone(),
             frames: run.frames.len(),
             work: run.work(),
             cancelled: AtomicBool::new(false),
@@ -317,6 +342,7 @@ impl JobRegistry {
                 state: JobState::Queued,
                 done: 0,
                 lines: Vec::new(),
+                hand: None,
                 error: None,
                 finished: None,
             }),

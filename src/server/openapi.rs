@@ -59,7 +59,10 @@ fn descriptor_example() -> serde_json::Value {
     }
     serde_json::json!({
         "frame": 12, "t": 0.4, "status": "tracking", "handedness": "right",
-        "joints": joints, "projected": projected, "params": params,
+        "joints": joints, "projected": projected,
+        "orientations": vec![[0.5, -0.5, 0.5, -0.5]; 21],
+        "velocities": {"linear": vec![[0.0; 3]; 21], "angular": vec![[0.0; 3]; 21]},
+        "params": params,
         "used": ["wrist", "index_mcp", "index_tip"], "missing": ["ring_dip"],
         "quality": {"rms_px": 0.4, "iterations": 5, "cost": 1.2, "strain": 0.01, "deviation": 0.002,
             "confidence": vec![0.95; 21], "refits": 0, "angle_sd": angle_sd}

@@ -240,6 +240,137 @@ pub struct SessionSettingsDoc {
     hand: HandSpecDoc,
     #[serde(default)]
     glove: GloveDoc,
+    /// How the session's descriptors are written unless a request asks
+    /// otherwise: `native` (default), `webxr`, `openxr` or `mediapipe`.
+    #[serde(default)]
+    layout: Option<LayoutDoc>,
+}
+
+/// How descriptors are written: `native` (INTERFACES §2), `webxr`,
+/// `openxr`, `mediapipe`; for a whole recording also `bvh` and `csv`.
+#[derive(ToSchema)]
+#[schema(as = Layout)]
+#[allow(dead_code)]
+#[serde(rename_all = "snake_case")]
+pub enum LayoutDoc {
+    Native,
+    Webxr,
+    Openxr,
+    Mediapipe,
+    Bvh,
+    Csv,
+}
+
+/// A descriptor in the layout asked for.
+#[derive(ToSchema)]
+#[schema(as = ShapedDescriptor)]
+#[allow(dead_code)]
+#[serde(untagged)]
+pub enum ShapedDoc {
+    Native(DescriptorDoc),
+    Webxr(WebXrHandDoc),
+    Openxr(OpenXrHandDoc),
+    Mediapipe(MediaPipeHandDoc),
+}
+
+/// The `webxr` layout: the 25 joints of WebXR Hand Input in its order,
+/// metres in the camera's XR frame (the camera frame with y and z negated:
+/// x right, y up, z toward the viewer); joint axes as WebXR defines them
+/// (−Z along the bone toward the tip, −Y out of the palm). The four
+/// `*-finger-metacarpal` joints lie 0.3 of the way from the wrist to the
+/// finger's MCP.
+#[derive(ToSchema)]
+#[schema(as = WebXrHand)]
+#[allow(dead_code)]
+pub struct WebXrHandDoc {
+    frame: u64,
+    t: f64,
+    status: String,
+    handedness: HandednessDoc,
+    /// Always `webxr`.
+    layout: String,
+    #[schema(min_items = 25, max_items = 25)]
+    joints: Vec<WebXrJointDoc>,
+}
+
+/// One WebXR joint.
+#[derive(ToSchema)]
+#[schema(as = WebXrJoint)]
+#[allow(dead_code)]
+pub struct WebXrJointDoc {
+    /// `wrist`, `thumb-metacarpal`, …, `pinky-finger-tip`.
+    name: String,
+    position: Point3Doc,
+    /// Unit quaternion `[x, y, z, w]`.
+    #[schema(min_items = 4, max_items = 4)]
+    orientation: Vec<f64>,
+    /// The joint's pose as a 4×4 matrix, column-major.
+    #[schema(min_items = 16, max_items = 16)]
+    matrix: Vec<f64>,
+    /// Distance from the joint to the skin, metres.
+    radius: f64,
+}
+
+/// The `openxr` layout: the 26 joints of `XR_EXT_hand_tracking` (palm
+/// first), in the camera's XR frame and with the same axes as `webxr`.
+#[derive(ToSchema)]
+#[schema(as = OpenXrHand)]
+#[allow(dead_code)]
+pub struct OpenXrHandDoc {
+    frame: u64,
+    t: f64,
+    status: String,
+    handedness: HandednessDoc,
+    /// Always `openxr`.
+    layout: String,
+    #[schema(min_items = 26, max_items = 26)]
+    joints: Vec<OpenXrJointDoc>,
+}
+
+/// One OpenXR joint location with its velocity.
+#[derive(ToSchema)]
+#[schema(as = OpenXrJoint)]
+#[allow(dead_code)]
+pub struct OpenXrJointDoc {
+    /// `palm`, `wrist`, `thumb_metacarpal`, …, `little_tip`.
+    name: String,
+    position: Point3Doc,
+    /// Unit quaternion `[x, y, z, w]`.
+    #[schema(min_items = 4, max_items = 4)]
+    orientation: Vec<f64>,
+    radius: f64,
+    /// False while the hand is lost.
+    position_valid: bool,
+    orientation_valid: bool,
+    /// The point's marker took part in a `tracking` fit (else inferred).
+    position_tracked: bool,
+    /// Both ends of the joint's bone are tracked.
+    orientation_tracked: bool,
+    /// m/s, from the tracker's motion state.
+    linear_velocity: Point3Doc,
+    /// rad/s, from the tracker's motion state.
+    angular_velocity: Point3Doc,
+}
+
+/// The `mediapipe` layout: a HandLandmarker result for one hand.
+#[derive(ToSchema)]
+#[schema(as = MediaPipeHand)]
+#[allow(dead_code)]
+pub struct MediaPipeHandDoc {
+    frame: u64,
+    t: f64,
+    status: String,
+    /// MediaPipe's categories, naming the hand's true side (`Left` or `Right`).
+    handedness: Vec<BTreeMap<String, Value>>,
+    /// Always `mediapipe`.
+    layout: String,
+    /// 21 `{x, y, z, visibility}`: x, y normalised to the image; z the depth
+    /// from the wrist on the scale of x, negative nearer the camera.
+    #[schema(min_items = 21, max_items = 21)]
+    landmarks: Vec<BTreeMap<String, f64>>,
+    /// 21 `{x, y, z}`, metres about the points' centroid, camera axes.
+    #[schema(min_items = 21, max_items = 21)]
+    world_landmarks: Vec<BTreeMap<String, f64>>,
 }
 
 /// One frame's result (INTERFACES §2).
@@ -260,6 +391,15 @@ pub struct DescriptorDoc {
     /// Their projections `[u, v]`, pixels; null where not finite.
     #[schema(min_items = 21, max_items = 21)]
     projected: Vec<Vec<Option<f64>>>,
+    /// Per point, the frame of the bone leaving it toward the tip (at a tip
+    /// the last bone's; at the wrist the hand's) as `[w, x, y, z]` in the
+    /// camera frame: x along the bone, y out of the back of the hand (the
+    /// thumb's nail side), z = x × y.
+    #[schema(min_items = 21, max_items = 21)]
+    orientations: Vec<Vec<f64>>,
+    /// `linear` (m/s) and `angular` (rad/s): per point, the velocity of the
+    /// point and of its frame as the tracker's motion state has it.
+    velocities: BTreeMap<String, Value>,
     /// `position` (m), `orientation` `[qw, qx, qy, qz]`, `orientation_rpy`
     /// and the 20 named angles (radians).
     params: BTreeMap<String, Value>,

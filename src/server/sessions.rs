@@ -9,6 +9,7 @@ use std::time::{Duration, Instant};
 
 use base64::Engine;
 use glovetrack_core::json::from_object;
+use glovetrack_core::layout::Layout;
 use glovetrack_core::sequence::{GloveSpec, HandSpec};
 use glovetrack_core::{Camera, Descriptor, Frame, Observation, Tracker, TrackerConfig};
 use serde::{Deserialize, Serialize};
@@ -26,6 +27,20 @@ pub struct SessionSettings {
     pub hand: HandSpec,
     #[serde(default)]
     pub glove: GloveSpec,
+    /// How descriptors are written unless a request asks otherwise.
+    #[serde(default)]
+    pub layout: Layout,
+}
+
+/// `layout` if it describes single frames; a recording layout is 422.
+pub fn frame_layout(layout: Layout) -> Result<Layout, ApiError> {
+    if layout.is_recording() {
+        return Err(ApiError::Invalid(format!(
+            "layout: {} describes a whole recording; a frame is native, webxr, openxr or mediapipe",
+            layout.name()
+        )));
+    }
+    Ok(layout)
 }
 
 /// Where a frame came from, for the metrics.
@@ -129,6 +144,7 @@ impl Session {
             .hand
             .geometry()
             .map_err(|e| ApiError::Invalid(format!("hand: {e}")))?;
+        frame_layout(settings.layout)?;
         // The glove is checked now, its detector built when an image comes.
         let glove = glovetrack_core::detect::Glove::from_spec(&settings.glove)
             .map_err(|e| ApiError::Invalid(e.to_string()))?;
@@ -199,6 +215,11 @@ impl Session {
     /// The camera frames of this session are checked against.
     pub fn camera(&self) -> &Camera {
         &self.settings.camera
+    }
+
+    /// The layout a request asks for, else the session's.
+    pub fn layout(&self, asked: Option<Layout>) -> Result<Layout, ApiError> {
+        frame_layout(asked.unwrap_or(self.settings.layout))
     }
 
     /// The marker candidates of an image frame (its size already checked),

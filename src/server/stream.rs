@@ -35,7 +35,8 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use axum::extract::ws::{CloseFrame, Message, Utf8Bytes, WebSocket, WebSocketUpgrade, close_code};
 use futures_util::stream::SplitSink;
 use futures_util::{SinkExt, StreamExt};
-use glovetrack_core::{Descriptor, Frame};
+use glovetrack_core::layout::{Layout, Shaped, shape};
+use glovetrack_core::{Camera, Descriptor, Frame};
 use serde::Serialize;
 use tokio::sync::{Notify, mpsc};
 use tokio_util::sync::CancellationToken;
@@ -45,6 +46,7 @@ use super::AppState;
 use super::error::{ApiError, Problem};
 use super::extract::parse_json;
 use super::images::OwnedImage;
+use super::schemas::LayoutDoc;
 use super::sessions::{FrameInput, FrameSource, Session};
 use super::workers::Overflow;
 
@@ -62,7 +64,7 @@ const CLOSE_TIMEOUT: Duration = Duration::from_secs(5);
 /// The first message of every stream.
 #[derive(Debug, Serialize, ToSchema)]
 #[schema(example = json!({"type": "hello", "protocol": "glovetrack.stream", "version": 1,
-    "session": "5f0c9a3e2b7d4e1f8a6b3c2d1e0f9a8b", "frames": 0,
+    "session": "5f0c9a3e2b7d4e1f8a6b3c2d1e0f9a8b", "frames": 0, "layout": "native",
     "limits": {"max_message_bytes": 4194304, "queue_depth": 8, "outbox_depth": 16, "ping_interval_ms": 10000}}))]
 pub struct Hello {
     /// Always `hello`.
@@ -76,6 +78,9 @@ pub struct Hello {
     /// Frame index of the session's last descriptor, if any.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub last_frame: Option<u64>,
+    /// The layout of this stream's descriptor messages.
+    #[schema(value_type = LayoutDoc)]
+    pub layout: Layout,
     pub limits: StreamLimits,
 }
 
@@ -110,7 +115,7 @@ struct DescriptorMessage<'a> {
     received_at: f64,
     sent_at: f64,
     #[serde(flatten)]
-    descriptor: &'a Descriptor,
+    descriptor: Shaped<'a>,
 }
 
 /// An `error` message: the problem document's fields with `type: "error"`.
@@ -151,6 +156,9 @@ struct Connection {
     started: Instant,
     /// Milliseconds since `started` when the peer was last heard from.
     last_heard_ms: AtomicU64,
+    /// How descriptors are written, with the camera the layout may need.
+    layout: Layout,
+    camera: Camera,
 }
 
 impl Connection {
@@ -259,7 +267,7 @@ fn close_message(code: u16, reason: &'static str) -> Message {
 }
 
 /// Runs an upgraded stream until the peer leaves, is found dead, or the service stops.
-pub async fn serve_stream(socket: WebSocket, session: Arc<Session>, app: AppState) {
+pub async fn serve_stream(socket: WebSocket, session: Arc<Session>, layout: Layout, app: AppState) {
     let _attached = session.attach();
     let conn = Arc::new(Connection {
         outbox: Mutex::new(VecDeque::new()),
@@ -270,6 +278,8 @@ pub async fn serve_stream(socket: WebSocket, session: Arc<Session>, app: AppStat
         done: CancellationToken::new(),
         started: Instant::now(),
         last_heard_ms: AtomicU64::new(0),
+        layout,
+        camera: session.camera().clone(),
     });
     let (sink, mut stream) = socket.split();
     let (control, control_rx) = mpsc::channel::<Message>(4);
@@ -280,6 +290,7 @@ pub async fn serve_stream(socket: WebSocket, session: Arc<Session>, app: AppStat
         session: session.id.clone(),
         frames: session.frames(),
         last_frame: session.last_descriptor().map(|d| d.frame),
+        layout,
         limits: StreamLimits {
             max_message_bytes: app.config.ws_message_limit,
             queue_depth: app.config.session_queue_depth,
@@ -434,7 +445,7 @@ fn render(conn: &Connection, item: Outgoing) -> Message {
             dropped: conn.dropped.swap(0, Ordering::Relaxed),
             received_at: *received_at,
             sent_at: unix_now(),
-            descriptor,
+            descriptor: shape(descriptor, conn.layout, &conn.camera),
         }),
         Outgoing::Error { seq, problem } => serde_json::to_string(&ErrorMessage {
             kind: "error",

@@ -154,6 +154,16 @@ pub enum Handedness {
     Left,
 }
 
+impl Handedness {
+    /// The contract's name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Handedness::Right => "right",
+            Handedness::Left => "left",
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

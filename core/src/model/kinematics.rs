@@ -6,11 +6,11 @@
 //! out of the forward pass from the wrist outward, so the whole Jacobian costs
 //! one cross product per non-zero column.
 
-use nalgebra::{Matrix3, SMatrix, Vector3};
+use nalgebra::{Matrix3, Rotation3, SMatrix, Vector3};
 
 use super::geometry::HandGeometry;
 use super::joints::{Finger, NUM_JOINTS, NUM_PARAMS};
-use super::pose::{ANGLES, Pose};
+use super::pose::{ANGLES, ORIENTATION, Pose, PoseDelta};
 
 /// Columns of a point's sparse Jacobian: 3 position, 3 orientation, then the
 /// 4 angles of its own chain.
@@ -162,10 +162,63 @@ impl Kinematics {
         (jac, Some(c))
     }
 
+    /// Per point, the frame of the bone that leaves it toward the tip (at a
+    /// tip the last bone's, at the wrist the hand's): x along the bone, y out
+    /// of the back of the hand, z = x × y. Always a proper rotation, for a
+    /// left hand too; at the wrist it is the pose's orientation.
+    pub fn joint_rotations(&self) -> [Rotation3<f64>; NUM_JOINTS] {
+        let m = &self.hand_axes;
+        let mut out = [Rotation3::identity(); NUM_JOINTS];
+        out[0] = frame_from(&m.column(0).into_owned(), &m.column(1).into_owned());
+        for c in 0..5 {
+            let base = 1 + 4 * c;
+            for seg in 0..4 {
+                let k = seg.min(2);
+                let along = self.points[base + k + 1] - self.points[base + k];
+                // The hinge is square to the bone; the back is square to both.
+                let back = along.cross(&self.axes[c][k + 1]);
+                out[base + seg] = frame_from(&along, &back);
+            }
+        }
+        out
+    }
+
+    /// Per point, the linear (m/s) and angular (rad/s) velocity, camera
+    /// frame, of the point and of its [`Kinematics::joint_rotations`] frame
+    /// when the parameters move at `rate` (a tangent vector per second).
+    pub fn joint_velocities(&self, rate: &PoseDelta) -> [(Vector3<f64>, Vector3<f64>); NUM_JOINTS] {
+        let spin = rate.fixed_rows::<3>(ORIENTATION).into_owned();
+        std::array::from_fn(|j| {
+            let (jac, chain) = self.point_jacobian(j);
+            let mut sparse = nalgebra::SVector::<f64, SPARSE_COLUMNS>::zeros();
+            sparse
+                .fixed_rows_mut::<6>(0)
+                .copy_from(&rate.fixed_rows::<6>(0));
+            let mut angular = spin;
+            if let Some(c) = chain {
+                let angles = rate.fixed_rows::<4>(ANGLES + 4 * c);
+                sparse.fixed_rows_mut::<4>(6).copy_from(&angles);
+                // The frame turns with every angle up to its bone's hinge.
+                let bone = ((j - 1) % 4).min(2);
+                for m in 0..=bone + 1 {
+                    angular += self.axes[c][m] * angles[m];
+                }
+            }
+            (jac * sparse, angular)
+        })
+    }
+
     /// The dense 3×26 Jacobian of point j (for tests and tools).
     pub fn dense_point_jacobian(&self, j: usize) -> SMatrix<f64, 3, NUM_PARAMS> {
         densify(self.point_jacobian(j))
     }
+}
+
+/// The rotation whose x axis is `along` and whose y axis is `up` made square to it.
+pub(crate) fn frame_from(along: &Vector3<f64>, up: &Vector3<f64>) -> Rotation3<f64> {
+    let x = along.normalize();
+    let y = (up - x * x.dot(up)).normalize();
+    Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, x.cross(&y)]))
 }
 
 /// A sparse point Jacobian spread over all 26 columns.
@@ -212,6 +265,61 @@ mod tests {
             ),
             angles,
         )
+    }
+
+    #[test]
+    fn joint_frames_run_along_the_bones_with_y_out_of_the_back_for_either_hand() {
+        for handedness in [Handedness::Right, Handedness::Left] {
+            let hand = HandGeometry::from_hand_length(0.185, handedness).unwrap();
+            let orientation = UnitQuaternion::from_euler_angles(0.4, -0.3, 1.1);
+            let pose = Pose::new(Vector3::new(0.0, 0.0, 0.5), orientation, [0.0; NUM_ANGLES]);
+            let mut kin = Kinematics::default();
+            kin.update(&hand, &pose);
+            let frames = kin.joint_rotations();
+            assert_relative_eq!(
+                frames[0].matrix(),
+                orientation.to_rotation_matrix().matrix(),
+                epsilon = 1e-12
+            );
+            let back = kin.hand_axes().column(1).into_owned();
+            // The thumb's back is its nail side, turned from the hand's.
+            for j in 5..NUM_JOINTS {
+                let r = frames[j].matrix();
+                assert_relative_eq!(r.determinant(), 1.0, epsilon = 1e-9);
+                assert_relative_eq!(r.transpose() * r, Matrix3::identity(), epsilon = 1e-9);
+                let (from, to) = if j % 4 == 0 { (j - 1, j) } else { (j, j + 1) };
+                let along = (kin.points[to] - kin.points[from]).normalize();
+                assert_relative_eq!(r.column(0).into_owned(), along, epsilon = 1e-9);
+                // A flat hand's bones all have their backs on its back.
+                assert!(r.column(1).dot(&back) > 0.9, "{handedness:?} point {j}");
+            }
+        }
+    }
+
+    #[test]
+    fn joint_velocities_match_finite_differences_of_points_and_frames() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        // Frames built from differences of points lose digits below this.
+        let h = 1e-5;
+        for trial in 0..40 {
+            let handedness = [Handedness::Right, Handedness::Left][trial % 2];
+            let hand = super::super::geometry::crooked_hand(&mut rng, handedness);
+            let pose = random_pose(&mut rng, &hand);
+            let rate = PoseDelta::from_fn(|_, _| rng.random_range(-2.0..2.0));
+            let (mut now, mut next) = (Kinematics::default(), Kinematics::default());
+            now.update(&hand, &pose);
+            next.update(&hand, &pose.retract(&(rate * h)));
+            let (frames, later) = (now.joint_rotations(), next.joint_rotations());
+            for (j, (linear, angular)) in now.joint_velocities(&rate).iter().enumerate() {
+                let moved = (next.points[j] - now.points[j]) / h;
+                assert_relative_eq!(*linear, moved, epsilon = 1e-4, max_relative = 1e-4);
+                let turned = (later[j] * frames[j].inverse()).scaled_axis() / h;
+                assert!(
+                    (angular - turned).norm() < 1e-4 * (1.0 + turned.norm()),
+                    "point {j}: {angular} against {turned}"
+                );
+            }
+        }
     }
 
     #[test]

@@ -3,7 +3,7 @@
 
 mod geometry;
 mod joints;
-mod kinematics;
+pub(crate) mod kinematics;
 mod markers;
 pub mod occlusion;
 mod pose;

@@ -31,6 +31,21 @@ const PALM_HALF_THICKNESS: f64 = 0.065;
 /// Half the wrist's width, fraction of hand length (a 5.2 cm wrist).
 const WRIST_HALF_WIDTH: f64 = 0.14;
 
+/// Distance from point `j` to the skin of a hand `hand_length` long, metres:
+/// the radius of the bone that leaves it toward the tip (at a tip, of the
+/// last bone; at the wrist, half the palm's thickness).
+pub fn joint_radius(j: usize, hand_length: f64) -> f64 {
+    if j == 0 {
+        return palm_half_thickness(hand_length);
+    }
+    BONE_RADII[(j - 1) / 4][((j - 1) % 4).min(2)] * hand_length
+}
+
+/// Half the palm's thickness of a hand `hand_length` long, metres.
+pub fn palm_half_thickness(hand_length: f64) -> f64 {
+    PALM_HALF_THICKNESS * hand_length
+}
+
 /// The sight line stops this short of the marker, metres, so that the
 /// surface a marker sits on does not hide it.
 const SURFACE_MARGIN: f64 = 1e-3;

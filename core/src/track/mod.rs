@@ -15,7 +15,7 @@ pub use config::{
 pub use predict::Motion;
 pub use smooth::{
     PassFrame, Smoothing, combine_passes, reversed_time, smooth_angles, smooth_depth,
-    steady_recording, track_recording, track_smoothed,
+    steady_recording, track_recording, track_recording_and_hand, track_smoothed,
 };
 pub use start::START_SHAPES;
 
@@ -23,7 +23,7 @@ use nalgebra::{UnitQuaternion, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::camera::Camera;
-use crate::descriptor::{Descriptor, Params, PerAngle, Quality, Status};
+use crate::descriptor::{Descriptor, Params, PerAngle, Quality, Status, Velocities};
 use crate::fit::{ALL_ACTIVE, FitConfig, FitResult, Fitter, Prior, Problem, Targets};
 use crate::model::{
     ANGLES, Finger, HandGeometry, Joint, Kinematics, MarkerModel, NUM_ANGLES, NUM_JOINTS,
@@ -1155,7 +1155,6 @@ impl Tracker {
 
     fn describe(&self, frame: u64, t: f64, status: Status, outcome: &Outcome) -> Descriptor {
         let pose = &outcome.fit.pose;
-        let points = forward_kinematics(&self.hand, pose);
         let mm_per_px = self.mm_per_px(pose);
         let status_factor = match status {
             Status::Tracking => 1.0,
@@ -1181,16 +1180,15 @@ impl Tracker {
             }
             confidence[j] *= status_factor;
         }
-        Descriptor {
+        let mut descriptor = Descriptor {
             frame,
             t,
             status,
             handedness: self.hand.handedness,
-            joints: points.map(|p| [p.x, p.y, p.z]),
-            projected: points.map(|p| {
-                let uv = self.camera.project(&p);
-                [uv.x, uv.y]
-            }),
+            joints: Default::default(),
+            projected: Default::default(),
+            orientations: Default::default(),
+            velocities: Default::default(),
             params: Params::from_pose(pose),
             used,
             missing,
@@ -1206,7 +1204,13 @@ impl Tracker {
                 angle_sd: None,
             },
             correspondence: self.describe_fingers(),
+        };
+        let kinematics = descriptor.set_pose(&self.hand, &self.camera, pose);
+        if let Some(motion) = &self.motion {
+            let rate = motion.rate(&self.config.prediction);
+            descriptor.velocities = Velocities::of(&kinematics, &rate);
         }
+        descriptor
     }
 }
 

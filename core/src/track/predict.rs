@@ -37,15 +37,25 @@ impl Motion {
         }
     }
 
-    /// The pose expected at time `t`, angles kept within the hand's limits.
-    pub fn predict(&self, config: &PredictionConfig, hand: &HandGeometry, t: f64) -> Pose {
-        let dt = (t - self.t).clamp(0.0, config.max_gap);
-        let step = match config.model {
+    /// The tangent velocity per second the prediction goes on at: what the
+    /// tracker takes the hand's motion to be.
+    pub fn rate(&self, config: &PredictionConfig) -> PoseDelta {
+        self.step(config, 1.0)
+    }
+
+    /// How far the prediction goes on in `dt` seconds.
+    fn step(&self, config: &PredictionConfig, dt: f64) -> PoseDelta {
+        match config.model {
             PredictionModel::ConstantVelocity => self.velocity * (dt * config.velocity_share),
             PredictionModel::Thesis => (self.velocity * 0.8 + self.previous_velocity * 0.2) * dt,
             PredictionModel::Static => PoseDelta::zeros(),
-        };
-        let mut pose = self.pose.retract(&step);
+        }
+    }
+
+    /// The pose expected at time `t`, angles kept within the hand's limits.
+    pub fn predict(&self, config: &PredictionConfig, hand: &HandGeometry, t: f64) -> Pose {
+        let dt = (t - self.t).clamp(0.0, config.max_gap);
+        let mut pose = self.pose.retract(&self.step(config, dt));
         for (a, l) in pose.angles.iter_mut().zip(hand.limits.iter()) {
             *a = a.clamp(l[0], l[1]);
         }

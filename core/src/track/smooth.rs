@@ -14,8 +14,8 @@ use nalgebra::Vector3;
 
 use super::correspondence::MIN_PALM_ANCHORS;
 use super::{DepthSmoothingConfig, Tracker};
-use crate::descriptor::{Descriptor, Params, Status};
-use crate::model::{Joint, NUM_ANGLES, NUM_JOINTS, Pose, forward_kinematics};
+use crate::descriptor::{Descriptor, Status};
+use crate::model::{HandGeometry, Joint, NUM_ANGLES, NUM_JOINTS, Pose};
 use crate::sequence::{Label, Observation};
 
 /// Passes whose points differ by more than this (mean, metres) are in
@@ -59,6 +59,16 @@ pub fn track_recording(
     frames: &[(f64, Vec<Observation>)],
     smoothing: Smoothing,
 ) -> Vec<Descriptor> {
+    track_recording_and_hand(setup, frames, smoothing).0
+}
+
+/// [`track_recording`], and the hand as the tracker ended with it (what it
+/// learned of a hand given by its length).
+pub fn track_recording_and_hand(
+    setup: &Tracker,
+    frames: &[(f64, Vec<Observation>)],
+    smoothing: Smoothing,
+) -> (Vec<Descriptor>, HandGeometry) {
     let (mut descriptors, tracker) = match smoothing {
         Smoothing::Passes => track_passes(setup, frames),
         Smoothing::Causal | Smoothing::Steadied => {
@@ -70,7 +80,7 @@ pub fn track_recording(
     if smoothing != Smoothing::Causal {
         steady_recording(&tracker, &mut descriptors, frames);
     }
-    descriptors
+    (descriptors, tracker.hand().clone())
 }
 
 /// Steadies a recording's descriptors in place: the joint angles
@@ -194,6 +204,8 @@ fn combine(
             Descriptor {
                 frame: ahead.frame,
                 t: ahead.t,
+                // The backward pass ran in reversed time.
+                velocities: behind.velocities.reversed(),
                 ..behind
             }
         } else {
@@ -212,15 +224,10 @@ fn combine(
     let share = if wa + wb > 0.0 { wb / (wa + wb) } else { 0.5 };
     let step = b.minus(&a) * share;
     let mean = a.retract(&step);
-    let points = forward_kinematics(setup.hand(), &mean);
     let mut out = ahead;
     out.status = better(out.status, behind.status);
-    out.joints = points.map(|p| [p.x, p.y, p.z]);
-    out.projected = points.map(|p| {
-        let uv = setup.camera().project(&p);
-        [uv.x, uv.y]
-    });
-    out.params = Params::from_pose(&mean);
+    // The forward pass's velocities: near enough at the mean pose.
+    out.set_pose(setup.hand(), setup.camera(), &mean);
     // Against the markers where the marker model puts them, as the passes' own RMS.
     let markers = setup.project_all(&mean);
     out.quality.rms_px = rms_to_nearest(&out.used, &markers, observations);
@@ -349,15 +356,9 @@ pub fn smooth_angles(tracker: &Tracker, descriptors: &mut [Descriptor]) {
     }
 }
 
-/// Gives a descriptor a new pose: its parameters, points and projections.
+/// Gives a descriptor a steadied pose; its velocities stay the tracker's.
 fn set_pose(tracker: &Tracker, d: &mut Descriptor, pose: &Pose) {
-    let points = forward_kinematics(tracker.hand(), pose);
-    d.params = Params::from_pose(pose);
-    d.joints = points.map(|p| [p.x, p.y, p.z]);
-    d.projected = points.map(|p| {
-        let uv = tracker.camera().project(&p);
-        [uv.x, uv.y]
-    });
+    d.set_pose(tracker.hand(), tracker.camera(), pose);
 }
 
 /// Mean of the 21 joints, camera frame.

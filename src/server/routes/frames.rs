@@ -2,7 +2,9 @@
 
 use axum::Json;
 use axum::extract::{Path, Query, Request, State};
-use glovetrack_core::{Descriptor, Frame};
+use axum::response::{IntoResponse, Response};
+use glovetrack_core::Frame;
+use glovetrack_core::layout::{Layout, shape};
 use serde::Deserialize;
 use tokio::sync::oneshot;
 use utoipa::IntoParams;
@@ -11,7 +13,7 @@ use crate::server::AppState;
 use crate::server::error::{ApiError, Problem};
 use crate::server::extract::{is_json, media_type, parse_json, read_body};
 use crate::server::images::OwnedImage;
-use crate::server::schemas::{DescriptorDoc, FrameDoc};
+use crate::server::schemas::{FrameDoc, LayoutDoc, ShapedDoc};
 use crate::server::sessions::FrameSource;
 use crate::server::workers::Overflow;
 
@@ -21,6 +23,10 @@ use crate::server::workers::Overflow;
 pub struct FrameQuery {
     /// Timestamp of a PNG or JPEG frame, seconds (raw RGBA carries its own).
     pub t: Option<f64>,
+    /// Layout of the answer (default: the session's): `native`, `webxr`,
+    /// `openxr` or `mediapipe`.
+    #[param(value_type = Option<LayoutDoc>)]
+    pub layout: Option<Layout>,
 }
 
 /// Fit one frame: JSON markers, or an image (PNG, JPEG, raw RGBA).
@@ -30,7 +36,7 @@ pub struct FrameQuery {
         24-byte little-endian header: `GTRGBA01`, width u32, height u32, t f64.",
         content((FrameDoc = "application/json"), ("image/png"), ("image/jpeg"), ("application/octet-stream"))),
     responses(
-        (status = 200, description = "The frame's descriptor", body = DescriptorDoc),
+        (status = 200, description = "The frame's descriptor in the layout asked for", body = ShapedDoc),
         (status = 400, description = "Malformed JSON or image", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such session", body = Problem, content_type = "application/problem+json"),
         (status = 408, description = "The body arrived too slowly", body = Problem, content_type = "application/problem+json"),
@@ -48,8 +54,9 @@ pub async fn post_frame(
     Path(id): Path<String>,
     Query(query): Query<FrameQuery>,
     request: Request,
-) -> Result<Json<Descriptor>, ApiError> {
+) -> Result<Response, ApiError> {
     let session = app.sessions.get(&id)?;
+    let layout = session.layout(query.layout)?;
     let json = is_json(request.headers());
     let media = media_type(request.headers());
     if !json
@@ -102,5 +109,6 @@ pub async fn post_frame(
     let result = rx.await.map_err(|_| {
         ApiError::Unavailable("the session was removed before its frame was fitted".into())
     })?;
-    Ok(Json(result?))
+    let descriptor = result?;
+    Ok(Json(shape(&descriptor, layout, session.camera())).into_response())
 }

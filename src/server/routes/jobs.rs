@@ -6,6 +6,7 @@ use axum::Json;
 use axum::extract::{FromRequest, Multipart, Path, Query, Request, State};
 use axum::http::{StatusCode, header};
 use axum::response::IntoResponse;
+use glovetrack_core::layout::Layout;
 use glovetrack_core::track::Smoothing;
 use glovetrack_core::{Sequence, Tracker, TrackerConfig};
 use serde::{Deserialize, Serialize};
@@ -16,7 +17,7 @@ use crate::server::error::{ApiError, Problem};
 use crate::server::extract::{is_json, media_type, parse_json, read_body};
 use crate::server::images::{self, ImageFrame};
 use crate::server::jobs::{JobInput, JobStatus};
-use crate::server::schemas::{DescriptorDoc, SequenceDoc};
+use crate::server::schemas::{LayoutDoc, SequenceDoc, ShapedDoc};
 
 /// The answer to `POST /v1/sequences`.
 #[derive(Serialize, Deserialize, ToSchema)]
@@ -223,18 +224,39 @@ pub async fn delete_job(
     Ok(StatusCode::NO_CONTENT)
 }
 
-/// Download a finished job's descriptors as JSON Lines, one per frame.
+/// Layout of a job download.
+#[derive(Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct DownloadOptions {
+    /// `native` (default), `webxr`, `openxr` or `mediapipe`: one descriptor
+    /// per line; `bvh`: the recording as BVH motion; `csv`: one row per
+    /// frame.
+    #[param(value_type = Option<LayoutDoc>)]
+    pub layout: Option<Layout>,
+}
+
+/// Download a finished job's descriptors: JSON Lines, one per frame, or a
+/// BVH or CSV document.
 #[utoipa::path(get, path = "/v1/jobs/{id}/descriptors", tag = "jobs",
-    params(("id" = String, Path, description = "Job id")),
+    params(("id" = String, Path, description = "Job id"), DownloadOptions),
     responses(
         (status = 200, description = "One descriptor per line, in frame order", content_type = "application/jsonl",
-            body = DescriptorDoc),
+            body = ShapedDoc),
+        (status = 200, description = "The recording as BVH (`?layout=bvh`)", content_type = "application/x-bvh",
+            body = String),
+        (status = 200, description = "The recording as CSV (`?layout=csv`)", content_type = "text/csv",
+            body = String),
         (status = 404, description = "No such job", body = Problem, content_type = "application/problem+json"),
         (status = 409, description = "The job is not done (or failed)", body = Problem, content_type = "application/problem+json")))]
 pub async fn get_job_descriptors(
     State(app): State<AppState>,
     Path(id): Path<String>,
+    Query(options): Query<DownloadOptions>,
 ) -> Result<impl IntoResponse, ApiError> {
-    let lines = app.jobs.get(&id)?.descriptors()?;
-    Ok(([(header::CONTENT_TYPE, "application/jsonl")], lines))
+    let job = app.jobs.get(&id)?;
+    let layout = options.layout.unwrap_or_default();
+    let (media_type, body) = tokio::task::spawn_blocking(move || job.descriptors(layout))
+        .await
+        .map_err(|e| ApiError::Internal(e.to_string()))??;
+    Ok(([(header::CONTENT_TYPE, media_type)], body))
 }

@@ -5,6 +5,7 @@ use axum::extract::ws::rejection::WebSocketUpgradeRejection;
 use axum::extract::{Path, Query, State, WebSocketUpgrade};
 use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{IntoResponse, Response};
+use glovetrack_core::layout::Layout;
 use glovetrack_core::model::Proportions;
 use glovetrack_core::{Descriptor, HandGeometry};
 use serde::{Deserialize, Serialize};
@@ -13,7 +14,7 @@ use utoipa::{IntoParams, ToSchema};
 use crate::server::AppState;
 use crate::server::error::{ApiError, Problem};
 use crate::server::extract::ApiJson;
-use crate::server::schemas::{DescriptorDoc, SessionSettingsDoc};
+use crate::server::schemas::{DescriptorDoc, LayoutDoc, SessionSettingsDoc};
 use crate::server::sessions::SessionSettings;
 use crate::server::stream::{self, Hello};
 
@@ -142,6 +143,10 @@ pub struct StreamOptions {
     /// Echo every message back unchanged instead of tracking (conformance tests).
     #[serde(default)]
     pub echo: bool,
+    /// Layout of the descriptor messages (default: the session's):
+    /// `native`, `webxr`, `openxr` or `mediapipe`.
+    #[param(value_type = Option<LayoutDoc>)]
+    pub layout: Option<Layout>,
 }
 
 /// Stream frames over a WebSocket: one descriptor message per frame, in order.
@@ -167,6 +172,7 @@ pub async fn stream_session(
     upgrade: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
 ) -> Result<Response, ApiError> {
     let session = app.sessions.get(&id)?;
+    let layout = session.layout(options.layout)?;
     let text = |name| {
         headers
             .get(name)
@@ -200,7 +206,7 @@ pub async fn stream_session(
             if options.echo {
                 stream::serve_echo(socket, app).await
             } else {
-                stream::serve_stream(socket, session, app).await
+                stream::serve_stream(socket, session, layout, app).await
             }
         })
     }))
