@@ -1754,3 +1754,96 @@ async fn a_finished_job_downloads_in_every_layout() {
     assert!(csv.starts_with("frame,t,status,handedness,wrist_x"));
     app.shutdown().await;
 }
+
+/// `frame(t)`'s markers as a HandLandmarker result: the hand and, beside
+/// it, another labelled as MediaPipe labels an unmirrored left hand.
+fn mediapipe_frame(t: f64, mirrored: bool) -> Value {
+    let markers = synthetic_frame(t).markers.unwrap();
+    let hand = |shift: f64| -> Vec<Value> {
+        markers
+            .iter()
+            .map(|m| {
+                let x = (m.x + shift) / 640.0;
+                json!({"x": if mirrored { 1.0 - x } else { x }, "y": m.y / 480.0, "z": 0.0, "visibility": 0.0})
+            })
+            .collect()
+    };
+    // MediaPipe assumes a mirrored view: unmirrored, a right hand reads "Left".
+    let (ours, other) = if mirrored {
+        ("Right", "Left")
+    } else {
+        ("Left", "Right")
+    };
+    json!({"t": t, "mediapipe": {
+        "landmarks": [hand(150.0), hand(0.0)],
+        "worldLandmarks": [],
+        "handedness": [[{"categoryName": other, "score": 0.9, "index": 0, "displayName": other}],
+                       [{"categoryName": ours, "score": 0.8, "index": 1, "displayName": ours}]]}})
+}
+
+#[tokio::test]
+async fn mediapipe_landmarks_are_tracked_like_the_markers_they_stand_for() {
+    let app = spawn_app().await;
+    let markers = app.create_session().await;
+    let (mut joints, mut last) = (Vec::new(), Value::Null);
+    for mirrored in [false, true] {
+        let r = app
+            .http
+            .post(app.url("/v1/sessions"))
+            .json(&json!({"camera": Camera::vga(), "mediapipe_mirrored": mirrored}))
+            .send()
+            .await
+            .unwrap();
+        let id = r.json::<Value>().await.unwrap()["id"]
+            .as_str()
+            .unwrap()
+            .to_string();
+        for i in 0..8 {
+            let t = i as f64 / 30.0;
+            let d: Value = app
+                .post_frame(&id, &mediapipe_frame(t, mirrored))
+                .await
+                .json()
+                .await
+                .unwrap();
+            joints.push((mirrored, d["joints"].clone()));
+            last = d;
+        }
+        // The live search takes a few frames to find the hand.
+        assert_eq!(last["used"].as_array().unwrap().len(), 21, "{last}");
+    }
+    for i in 0..8 {
+        let d: Value = app
+            .post_frame(&markers, &frame(i as f64 / 30.0))
+            .await
+            .json()
+            .await
+            .unwrap();
+        for (mirrored, landmarks) in [&joints[i], &joints[8 + i]] {
+            for j in 0..21 {
+                for k in 0..3 {
+                    let (a, b) = (
+                        landmarks[j][k].as_f64().unwrap(),
+                        d["joints"][j][k].as_f64().unwrap(),
+                    );
+                    assert!(
+                        (a - b).abs() < 1e-6,
+                        "mirrored {mirrored}, frame {i}, point {j}"
+                    );
+                }
+            }
+        }
+    }
+    let mut short = mediapipe_frame(1.0, false);
+    short["mediapipe"]["landmarks"][1]
+        .as_array_mut()
+        .unwrap()
+        .pop();
+    assert_problem(
+        app.post_frame(&markers, &short).await,
+        422,
+        "mediapipe.landmarks[1]",
+    )
+    .await;
+    app.shutdown().await;
+}

@@ -25,6 +25,12 @@ pub struct Sequence {
     pub hand: HandSpec,
     #[serde(default)]
     pub glove: GloveSpec,
+    /// MediaPipe saw the camera image mirrored left–right (a selfie view):
+    /// its landmarks are mirrored back before fitting and its hand labels
+    /// taken as they are. Otherwise its labels are swapped (MediaPipe
+    /// assumes a mirrored image).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub mediapipe_mirrored: bool,
     #[serde(deserialize_with = "objects")]
     pub frames: Vec<Frame>,
 }
@@ -121,6 +127,10 @@ pub struct Frame {
     pub image: Option<String>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub image_base64: Option<String>,
+    /// A MediaPipe HandLandmarker result: its landmarks become the frame's
+    /// markers (see [`Frame::resolve_landmarks`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mediapipe: Option<MediaPipeResult>,
     /// Ground truth, written by the generator and ignored by the tracker.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub truth: Option<Truth>,
@@ -140,6 +150,90 @@ pub struct Marker {
     /// Detector confidence in [0, 1].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub score: Option<f64>,
+}
+
+/// A HandLandmarker result as MediaPipe's Tasks API serialises it (the
+/// JavaScript names; Python's `hand_landmarks`, `hand_world_landmarks` and
+/// `category_name` are taken too). Fields MediaPipe writes that we do not
+/// use (`visibility`, `presence`, `index`, `displayName`) are allowed.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "camelCase")]
+pub struct MediaPipeResult {
+    /// Per hand, 21 landmarks: x and y over the image's width and height.
+    #[serde(alias = "hand_landmarks")]
+    pub landmarks: Vec<Vec<NormalizedLandmark>>,
+    /// Per hand, 21 points in metres about the hand's centre (not used: the
+    /// fit places the hand from the image and the hand's size).
+    #[serde(
+        default,
+        alias = "hand_world_landmarks",
+        skip_serializing_if = "Vec::is_empty"
+    )]
+    pub world_landmarks: Vec<Vec<NormalizedLandmark>>,
+    /// Per hand, its categories (`Left`, `Right`).
+    #[serde(default, alias = "handednesses", skip_serializing_if = "Vec::is_empty")]
+    pub handedness: Vec<Vec<MediaPipeCategory>>,
+}
+
+/// One MediaPipe landmark.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct NormalizedLandmark {
+    pub x: f64,
+    pub y: f64,
+    #[serde(default)]
+    pub z: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub visibility: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub presence: Option<f64>,
+}
+
+/// One MediaPipe category.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "camelCase")]
+pub struct MediaPipeCategory {
+    #[serde(alias = "category_name")]
+    pub category_name: String,
+    #[serde(default)]
+    pub score: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub index: Option<i64>,
+    #[serde(
+        default,
+        alias = "display_name",
+        skip_serializing_if = "Option::is_none"
+    )]
+    pub display_name: Option<String>,
+}
+
+impl MediaPipeResult {
+    /// Which of the result's hands is `hand`: the one labelled as it (its
+    /// label swapped unless `mirrored`, since MediaPipe assumes a mirrored
+    /// image), the first when no label says.
+    pub fn hand_index(&self, hand: Handedness, mirrored: bool) -> Option<usize> {
+        if self.landmarks.is_empty() {
+            return None;
+        }
+        let wanted = match (hand, mirrored) {
+            (Handedness::Right, true) | (Handedness::Left, false) => "right",
+            _ => "left",
+        };
+        let labelled = self
+            .handedness
+            .iter()
+            .enumerate()
+            .filter_map(|(i, categories)| {
+                let best = categories
+                    .iter()
+                    .max_by(|a, b| a.score.total_cmp(&b.score))?;
+                best.category_name
+                    .eq_ignore_ascii_case(wanted)
+                    .then_some((i, best.score))
+            })
+            .filter(|(i, _)| *i < self.landmarks.len())
+            .max_by(|a, b| a.1.total_cmp(&b.1));
+        Some(labelled.map_or(0, |(i, _)| i))
+    }
 }
 
 /// Ground truth of a frame: synthetic, or a recording's measured joints.
@@ -218,21 +312,25 @@ impl Frame {
             self.markers.is_some(),
             self.image.is_some(),
             self.image_base64.is_some(),
+            self.mediapipe.is_some(),
         ];
         match sources.iter().filter(|s| **s).count() {
             0 => {
                 return Err(err(
                     "markers".into(),
-                    "a frame needs markers, image or image_base64",
+                    "a frame needs markers, image, image_base64 or mediapipe",
                 ));
             }
             1 => {}
             _ => {
                 return Err(err(
                     "markers".into(),
-                    "give only one of markers, image and image_base64",
+                    "give only one of markers, image, image_base64 and mediapipe",
                 ));
             }
+        }
+        if let Some(result) = &self.mediapipe {
+            validate_landmarks(result).map_err(|(field, message)| err(field, &message))?;
         }
         for (i, m) in self.markers.iter().flatten().enumerate() {
             match (m.joint, m.finger) {
@@ -278,6 +376,29 @@ impl Frame {
         Ok(())
     }
 
+    /// Turns a `mediapipe` result into the frame's markers: the landmarks
+    /// of the hand that is `hand` (see [`MediaPipeResult::hand_index`]) in
+    /// `camera`'s pixels, mirrored back if `mirrored`. A result without
+    /// hands gives no markers. Other frames are left as they are.
+    pub fn resolve_landmarks(&mut self, camera: &Camera, hand: Handedness, mirrored: bool) {
+        let Some(result) = self.mediapipe.take() else {
+            return;
+        };
+        let (w, h) = (f64::from(camera.width), f64::from(camera.height));
+        let markers = result
+            .hand_index(hand, mirrored)
+            .map(|i| &result.landmarks[i])
+            .into_iter()
+            .flatten()
+            .zip(Joint::ALL)
+            .map(|(l, joint)| {
+                let x = if mirrored { 1.0 - l.x } else { l.x };
+                Marker::at(joint, x * w, l.y * h)
+            })
+            .collect();
+        self.markers = Some(markers);
+    }
+
     /// The frame's markers as tracker observations (empty for image frames).
     pub fn observations(&self) -> Vec<Observation> {
         self.markers
@@ -286,6 +407,35 @@ impl Frame {
             .map(Marker::observation)
             .collect()
     }
+}
+
+/// Checks a MediaPipe result's shape; the error names the field.
+fn validate_landmarks(result: &MediaPipeResult) -> Result<(), (String, String)> {
+    for (i, hand) in result.landmarks.iter().enumerate() {
+        if hand.len() != NUM_JOINTS {
+            return Err((
+                format!("mediapipe.landmarks[{i}]"),
+                format!("holds {} landmarks; a hand has 21", hand.len()),
+            ));
+        }
+        for (k, l) in hand.iter().enumerate() {
+            if !(l.x.is_finite() && l.y.is_finite() && l.z.is_finite()) {
+                return Err((
+                    format!("mediapipe.landmarks[{i}][{k}]"),
+                    "must hold finite numbers".into(),
+                ));
+            }
+            // Normalised coordinates; MediaPipe puts points a little
+            // outside the image when the hand leaves it.
+            if l.x.abs() > 1.0 + MARKER_MARGIN || l.y.abs() > 1.0 + MARKER_MARGIN {
+                return Err((
+                    format!("mediapipe.landmarks[{i}][{k}]"),
+                    format!("({}, {}) is not normalised to the image (0 to 1)", l.x, l.y),
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 impl Marker {
@@ -356,10 +506,21 @@ impl Sequence {
         Ok(hand)
     }
 
-    /// Parses and validates a sequence; the error names the JSON path.
+    /// Validates the sequence and turns its MediaPipe frames into marker
+    /// frames ([`Frame::resolve_landmarks`]); gives the hand.
+    pub fn prepare(&mut self) -> Result<HandGeometry, InputError> {
+        let hand = self.validate()?;
+        let mirrored = self.mediapipe_mirrored;
+        for frame in &mut self.frames {
+            frame.resolve_landmarks(&self.camera, hand.handedness, mirrored);
+        }
+        Ok(hand)
+    }
+
+    /// Parses and prepares a sequence; the error names the JSON path.
     pub fn from_json(text: &str) -> Result<(Sequence, HandGeometry), InputError> {
-        let seq = parse_json::<Sequence>(text)?;
-        let hand = seq.validate()?;
+        let mut seq = parse_json::<Sequence>(text)?;
+        let hand = seq.prepare()?;
         Ok((seq, hand))
     }
 }
@@ -411,6 +572,98 @@ mod tests {
             assert!(e.contains(part), "{e:?} lacks {part:?}");
         }
         assert!(!e.contains('\n'), "one line: {e:?}");
+    }
+
+    /// A HandLandmarker result (JavaScript names) with a hand per label.
+    fn mediapipe_frame(labels: &[&str]) -> String {
+        let hand = |offset: f64| {
+            let points: Vec<String> = (0..21)
+                .map(|j| {
+                    format!(
+                        r#"{{"x": {}, "y": 0.5, "z": -0.01, "visibility": 0}}"#,
+                        offset + 0.01 * j as f64
+                    )
+                })
+                .collect();
+            format!("[{}]", points.join(","))
+        };
+        let hands: Vec<String> = (0..labels.len())
+            .map(|i| hand(0.1 + 0.5 * i as f64))
+            .collect();
+        let categories: Vec<String> = labels
+            .iter()
+            .enumerate()
+            .map(|(i, l)| format!(r#"[{{"categoryName": "{l}", "score": 0.9, "index": {i}, "displayName": "{l}"}}]"#))
+            .collect();
+        format!(
+            r#"{{"t": 0.0, "mediapipe": {{"landmarks": [{}], "worldLandmarks": [], "handednesses": [{}]}}}}"#,
+            hands.join(","),
+            categories.join(",")
+        )
+    }
+
+    fn resolved(text: &str, hand: Handedness, mirrored: bool) -> Result<Vec<Marker>, InputError> {
+        let mut frame: Frame = parse_json(text)?;
+        let camera = Camera::vga();
+        frame.validate(&camera, None)?;
+        frame.resolve_landmarks(&camera, hand, mirrored);
+        Ok(frame.markers.unwrap())
+    }
+
+    #[test]
+    fn a_mediapipe_frame_gives_the_landmarks_of_the_sessions_hand_in_pixels() {
+        // MediaPipe labels an unmirrored right hand "Left".
+        let two = mediapipe_frame(&["Right", "Left"]);
+        let right = resolved(&two, Handedness::Right, false).unwrap();
+        assert_eq!(right.len(), 21);
+        assert_eq!(right[0].joint, Some(Joint::Wrist));
+        assert!((right[0].x - 0.6 * 640.0).abs() < 1e-9 && (right[0].y - 240.0).abs() < 1e-9);
+        assert_eq!(right[20].joint, Some(Joint::LittleTip));
+        let left = resolved(&two, Handedness::Left, false).unwrap();
+        assert!((left[0].x - 0.1 * 640.0).abs() < 1e-9);
+        // A mirrored view: labels as they are, x mirrored back.
+        let mirrored = resolved(&two, Handedness::Right, true).unwrap();
+        assert!((mirrored[0].x - 0.9 * 640.0).abs() < 1e-9);
+        // One hand is taken whatever its label says: the session's hand wins.
+        let one = resolved(&mediapipe_frame(&["Right"]), Handedness::Right, false).unwrap();
+        assert!((one[0].x - 0.1 * 640.0).abs() < 1e-9);
+        assert!(
+            resolved(&mediapipe_frame(&[]), Handedness::Right, false)
+                .unwrap()
+                .is_empty()
+        );
+        // Python's names.
+        let python = two
+            .replace("\"landmarks\"", "\"hand_landmarks\"")
+            .replace("categoryName", "category_name");
+        assert_eq!(resolved(&python, Handedness::Right, false).unwrap(), right);
+    }
+
+    #[test]
+    fn a_bad_mediapipe_result_names_its_field() {
+        let frame = mediapipe_frame(&["Left"]);
+        let short = frame.replacen(
+            r#"{"x": 0.1, "y": 0.5, "z": -0.01, "visibility": 0},"#,
+            "",
+            1,
+        );
+        let e = resolved(&short, Handedness::Right, false)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("mediapipe.landmarks[0]") && e.contains("21"),
+            "{e}"
+        );
+        let far = frame.replacen(r#""x": 0.1,"#, r#""x": 140.0,"#, 1);
+        let e = resolved(&far, Handedness::Right, false)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("normalised"), "{e}");
+        let both = frame.replacen(r#""t": 0.0,"#, r#""t": 0.0, "markers": [],"#, 1);
+        let e = resolved(&both, Handedness::Right, false)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("only one"), "{e}");
     }
 
     #[test]

@@ -178,6 +178,38 @@ pub enum FrameDoc {
     Markers(MarkerFrameDoc),
     Image(ImageFrameDoc),
     ImageBase64(ImageBase64FrameDoc),
+    MediaPipe(MediaPipeFrameDoc),
+}
+
+/// A frame given as a MediaPipe HandLandmarker result (as its Tasks API
+/// serialises it): the landmarks of the session's hand become its markers,
+/// in the camera's pixels. The session's hand wins over the labels, which
+/// only pick the hand among several (see `mediapipe_mirrored`).
+#[derive(ToSchema)]
+#[schema(as = MediaPipeFrame, example = json!({"t": 0.033, "mediapipe": {
+    "landmarks": [[{"x": 0.47, "y": 0.81, "z": 0.0}]],
+    "handedness": [[{"categoryName": "Left", "score": 0.97, "index": 1, "displayName": "Left"}]]}}))]
+#[allow(dead_code)]
+pub struct MediaPipeFrameDoc {
+    /// Timestamp, seconds; increasing within a session.
+    t: f64,
+    mediapipe: MediaPipeResultDoc,
+}
+
+/// A HandLandmarker result.
+#[derive(ToSchema)]
+#[schema(as = MediaPipeResult)]
+#[allow(dead_code)]
+#[serde(rename_all = "camelCase")]
+pub struct MediaPipeResultDoc {
+    /// Per hand, 21 `{x, y, z}`: x, y over the image's width and height
+    /// (`visibility` and `presence` allowed, not used).
+    landmarks: Vec<Vec<BTreeMap<String, f64>>>,
+    /// Per hand, 21 `{x, y, z}` in metres (not used).
+    world_landmarks: Option<Vec<Vec<BTreeMap<String, f64>>>>,
+    /// Per hand, its categories `{categoryName, score, index?, displayName?}`
+    /// (also accepted as `handednesses`).
+    handedness: Option<Vec<Vec<BTreeMap<String, Value>>>>,
 }
 
 /// A frame of marker candidates.
@@ -225,6 +257,11 @@ pub struct SequenceDoc {
     hand: HandSpecDoc,
     #[serde(default)]
     glove: GloveDoc,
+    /// The images MediaPipe saw were mirrored left–right (a selfie view):
+    /// landmarks are mirrored back and MediaPipe's hand labels taken as
+    /// they are; otherwise the labels are swapped. Default false.
+    #[serde(default)]
+    mediapipe_mirrored: Option<bool>,
     #[schema(min_items = 1)]
     frames: Vec<FrameDoc>,
 }
@@ -244,6 +281,9 @@ pub struct SessionSettingsDoc {
     /// otherwise: `native` (default), `webxr`, `openxr` or `mediapipe`.
     #[serde(default)]
     layout: Option<LayoutDoc>,
+    /// As a sequence's `mediapipe_mirrored`.
+    #[serde(default)]
+    mediapipe_mirrored: Option<bool>,
 }
 
 /// How descriptors are written: `native` (INTERFACES §2), `webxr`,
@@ -469,6 +509,7 @@ mod tests {
         serde_json::from_value::<GloveSpec>(example_of::<GloveDoc>()).unwrap();
         serde_json::from_value::<Marker>(example_of::<MarkerDoc>()).unwrap();
         serde_json::from_value::<Frame>(example_of::<FrameDoc>()).unwrap();
+        serde_json::from_value::<Frame>(example_of::<MediaPipeFrameDoc>()).unwrap();
         let sequence = serde_json::from_value::<Sequence>(example_of::<SequenceDoc>()).unwrap();
         sequence.validate().unwrap();
         serde_json::from_value::<crate::server::sessions::SessionSettings>(example_of::<

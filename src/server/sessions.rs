@@ -11,7 +11,7 @@ use base64::Engine;
 use glovetrack_core::json::from_object;
 use glovetrack_core::layout::Layout;
 use glovetrack_core::sequence::{GloveSpec, HandSpec};
-use glovetrack_core::{Camera, Descriptor, Frame, Observation, Tracker, TrackerConfig};
+use glovetrack_core::{Camera, Descriptor, Frame, Handedness, Observation, Tracker, TrackerConfig};
 use serde::{Deserialize, Serialize};
 
 use super::error::ApiError;
@@ -30,6 +30,9 @@ pub struct SessionSettings {
     /// How descriptors are written unless a request asks otherwise.
     #[serde(default)]
     pub layout: Layout,
+    /// MediaPipe saw the camera image mirrored (as a sequence's `mediapipe_mirrored`).
+    #[serde(default)]
+    pub mediapipe_mirrored: bool,
 }
 
 /// `layout` if it describes single frames; a recording layout is 422.
@@ -64,6 +67,8 @@ impl FrameSource {
 /// One live session.
 pub struct Session {
     pub id: String,
+    /// The hand's side, which picks a MediaPipe result's hand.
+    handedness: Handedness,
     pub settings: SessionSettings,
     tracker: Mutex<Tracker>,
     /// Built on the first image frame: its colour lookup is larger than a
@@ -148,10 +153,12 @@ impl Session {
         // The glove is checked now, its detector built when an image comes.
         let glove = glovetrack_core::detect::Glove::from_spec(&settings.glove)
             .map_err(|e| ApiError::Invalid(e.to_string()))?;
+        let handedness = hand.handedness;
         let tracker =
             Tracker::new(settings.camera.clone(), hand, tracker).with_markers(&glove.markers);
         Ok(Session {
             id,
+            handedness,
             settings,
             tracker: Mutex::new(tracker),
             detector: Mutex::new(None),
@@ -248,11 +255,16 @@ impl Session {
     /// the error of a frame that has neither.
     pub fn frame_input(
         &self,
-        frame: &Frame,
+        mut frame: Frame,
         max_pixels: u64,
         hint: &str,
     ) -> Result<(f64, FrameInput), ApiError> {
         frame.validate(self.camera(), None)?;
+        frame.resolve_landmarks(
+            self.camera(),
+            self.handedness,
+            self.settings.mediapipe_mirrored,
+        );
         if frame.markers.is_some() {
             return Ok((frame.t, FrameInput::Markers(frame.observations())));
         }

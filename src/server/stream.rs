@@ -342,7 +342,7 @@ pub async fn serve_stream(socket: WebSocket, session: Arc<Session>, layout: Layo
                     seq,
                     received_at,
                     frame.and_then(|f| {
-                        session.frame_input(&f, app.config.max_image_pixels, "not a file path")
+                        session.frame_input(f, app.config.max_image_pixels, "not a file path")
                     }),
                 );
                 seq += 1;

@@ -420,6 +420,7 @@ pub fn generate(config: &SynthConfig) -> Result<Sequence, SynthError> {
         camera: config.camera.clone(),
         hand: hand_spec,
         glove: config.glove_spec(),
+        mediapipe_mirrored: false,
         frames,
     })
 }

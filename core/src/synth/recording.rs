@@ -164,6 +164,7 @@ pub fn project_recording(
         camera: recording.camera.clone(),
         hand: hand_spec,
         glove: GloveSpec::Named(GloveName::Unique),
+        mediapipe_mirrored: false,
         frames,
     })
 }

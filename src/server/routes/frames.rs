@@ -80,7 +80,7 @@ pub async fn post_frame(
         }
         let frame: Frame = parse_json(&body)?;
         session.frame_input(
-            &frame,
+            frame,
             max_pixels,
             "post the image itself as image/png or image/jpeg",
         )?

@@ -142,13 +142,13 @@ fn multipart_error(e: axum::extract::multipart::MultipartError) -> ApiError {
 /// Validates a sequence and turns every frame into tracker input; image
 /// frames go through the detector hook.
 fn job_input(
-    sequence: Sequence,
+    mut sequence: Sequence,
     parts: &HashMap<String, Vec<u8>>,
     app: &AppState,
     smoothing: Smoothing,
 ) -> Result<JobInput, ApiError> {
     use base64::Engine;
-    let hand = sequence.validate()?;
+    let hand = sequence.prepare()?;
     let glove = glovetrack_core::detect::Glove::from_spec(&sequence.glove)
         .map_err(|e| ApiError::Invalid(e.to_string()))?;
     let mut detector = None;
