@@ -332,6 +332,39 @@ fn every_kind_of_bad_sequence_gets_a_one_line_error_naming_frame_and_field() {
         },
         &["reference_joints"],
     );
+    rejects(
+        d,
+        &good,
+        "unknown-key",
+        |s| {
+            s["frames"][4]["marker"] = serde_json::json!([]);
+            String::new()
+        },
+        &["frame 4", "unknown field `marker`"],
+    );
+}
+
+#[test]
+fn a_misspelt_key_in_a_tuning_config_is_a_one_line_error_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let seq = synth(dir.path(), "seq.json", &[]);
+    let config = dir.path().join("typo.json");
+    std::fs::write(&config, r#"{"fitt": {"marker_sigma_px": 2.0}}"#).unwrap();
+    let out = glovetrack(&[
+        "track",
+        "--config",
+        config.to_str().unwrap(),
+        seq.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(err.contains("typo.json"), "{err}");
+    assert!(err.contains("unknown field `fitt`"), "{err}");
+    assert!(
+        out.stdout.is_empty(),
+        "nothing is tracked with a bad tuning"
+    );
 }
 
 #[test]

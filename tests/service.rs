@@ -613,6 +613,100 @@ async fn bad_frames_get_problem_documents_and_the_session_goes_on() {
 }
 
 #[tokio::test]
+async fn an_unknown_key_in_session_settings_is_a_422_naming_it() {
+    let app = spawn_app().await;
+    let post = |body: Value| app.http.post(app.url("/v1/sessions")).json(&body).send();
+    let typo = json!({"camera": Camera::vga(), "hnad": {"hand_length": 0.18}});
+    assert_problem(post(typo).await.unwrap(), 422, "unknown field `hnad`").await;
+    let mut camera = json!(Camera::vga());
+    camera["k1"] = json!(0.1);
+    assert_problem(
+        post(json!({"camera": camera})).await.unwrap(),
+        422,
+        "camera.k1: unknown field `k1`",
+    )
+    .await;
+    let hand = json!({"camera": Camera::vga(), "hand": {"length": 0.18}});
+    assert_problem(
+        post(hand).await.unwrap(),
+        422,
+        "hand.length: unknown field `length`",
+    )
+    .await;
+    let mut glove: Value = serde_json::from_str(include_str!("../gloves/unique.json")).unwrap();
+    glove["colour"] = json!("red");
+    assert_problem(
+        post(json!({"camera": Camera::vga(), "glove": glove}))
+            .await
+            .unwrap(),
+        422,
+        "unknown field `colour`",
+    )
+    .await;
+    // Malformed JSON stays 400, and the settings our own page sends still pass.
+    let r = app
+        .http
+        .post(app.url("/v1/sessions"))
+        .header("content-type", "application/json")
+        .body(r#"{"camera": {"fx": 1,}}"#)
+        .send()
+        .await
+        .unwrap();
+    assert_problem(r, 400, "line 1").await;
+    let ok = json!({"camera": Camera::vga(), "hand": {"handedness": "left"}, "glove": "unique"});
+    assert_eq!(post(ok).await.unwrap().status(), 201);
+    app.shutdown().await;
+}
+
+#[tokio::test]
+async fn an_unknown_key_in_a_frame_or_an_upload_is_a_422_naming_it() {
+    let app = spawn_app().await;
+    let id = app.create_session().await;
+    let mut typo = frame(0.0);
+    typo["marker"] = json!([]);
+    assert_problem(
+        app.post_frame(&id, &typo).await,
+        422,
+        "unknown field `marker`",
+    )
+    .await;
+    let mut marker = frame(0.0);
+    marker["markers"][0]["z"] = json!(1.0);
+    assert_problem(
+        app.post_frame(&id, &marker).await,
+        422,
+        "markers[0].z: unknown field `z`",
+    )
+    .await;
+    let mut ws = app.connect(&id).await;
+    next_json(&mut ws).await;
+    ws.send(Message::text(typo.to_string())).await.unwrap();
+    let e = next_json(&mut ws).await;
+    assert_eq!(
+        (e["type"].as_str(), e["status"].as_u64()),
+        (Some("error"), Some(422))
+    );
+    assert!(
+        e["detail"]
+            .as_str()
+            .unwrap()
+            .contains("unknown field `marker`"),
+        "{e}"
+    );
+    let frames: Vec<Value> = (0..3).map(|i| frame(i as f64 / 30.0)).collect();
+    let upload = json!({"camera": Camera::vga(), "frames": frames, "fps": 30});
+    let r = app
+        .http
+        .post(app.url("/v1/sequences"))
+        .json(&upload)
+        .send()
+        .await
+        .unwrap();
+    assert_problem(r, 422, "unknown field `fps`").await;
+    app.shutdown().await;
+}
+
+#[tokio::test]
 async fn unknown_routes_and_wrong_methods_answer_problem_documents() {
     let app = spawn_app().await;
     assert_problem(

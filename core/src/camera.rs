@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 /// Intrinsics of a pinhole camera. Camera frame: x right, y down, z forward,
 /// metres; the top-left pixel's centre is (0, 0).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Camera {
     /// Focal length along u, pixels.
     pub fx: f64,

@@ -86,6 +86,11 @@ impl<'de> Deserialize<'de> for Params {
         struct Repr {
             position: [f64; 3],
             orientation: [f64; 4],
+            /// Written for readers; the quaternion says the same.
+            #[serde(default, rename = "orientation_rpy")]
+            _rpy: Option<serde::de::IgnoredAny>,
+            /// The angles. `deny_unknown_fields` does not work beside
+            /// `flatten`, so [`named_angles`] refuses every other key.
             #[serde(flatten)]
             rest: BTreeMap<String, serde_json::Value>,
         }
@@ -98,18 +103,21 @@ impl<'de> Deserialize<'de> for Params {
     }
 }
 
-/// The 20 angles named in `entries` (other keys are ignored); each must be
-/// there and a number.
+/// The 20 angles named in `entries`: each must be there and a number, and
+/// every key must be one of them.
 fn named_angles<E: serde::de::Error>(
     entries: &BTreeMap<String, serde_json::Value>,
 ) -> Result<[f64; NUM_ANGLES], E> {
     let mut angles = [f64::NAN; NUM_ANGLES];
     for (name, value) in entries {
-        if let Some(i) = angle_index(name) {
-            angles[i] = value
-                .as_f64()
-                .ok_or_else(|| E::custom(format!("{name} must be a number")))?;
-        }
+        let i = angle_index(name).ok_or_else(|| {
+            E::custom(format!(
+                "unknown field `{name}`, expected a joint angle such as `index_pip_flexion`"
+            ))
+        })?;
+        angles[i] = value
+            .as_f64()
+            .ok_or_else(|| E::custom(format!("{name} must be a number")))?;
     }
     match angles.iter().position(|a| a.is_nan()) {
         Some(i) => Err(E::custom(format!("missing angle {}", ANGLE_NAMES[i]))),
@@ -231,7 +239,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn params_round_trip_through_json_with_named_angles() {
+    fn params_round_trip_through_json_with_named_angles_and_refuse_other_keys() {
         let mut angles = [0.0; NUM_ANGLES];
         for (i, a) in angles.iter_mut().enumerate() {
             *a = i as f64 * 0.01;
@@ -254,10 +262,16 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("index_dip_flexion"), "{err}");
+        let mut typo = serde_json::to_value(p).unwrap();
+        typo["index_dip_flexon"] = serde_json::json!(0.1);
+        let err = serde_json::from_value::<Params>(typo)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("unknown field `index_dip_flexon`"), "{err}");
     }
 
     #[test]
-    fn a_per_angle_map_names_every_angle_and_refuses_one_missing() {
+    fn a_per_angle_map_names_every_angle_and_refuses_one_missing_or_unknown() {
         let sd = PerAngle(std::array::from_fn(|i| 0.01 * (i + 1) as f64));
         let mut json = serde_json::to_value(sd).unwrap();
         assert_eq!(json.as_object().unwrap().len(), NUM_ANGLES);
@@ -271,5 +285,11 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("little_dip_flexion"), "{err}");
+        let mut extra = serde_json::to_value(sd).unwrap();
+        extra["wrist_flexion"] = serde_json::json!(0.1);
+        let err = serde_json::from_value::<PerAngle>(extra)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("unknown field `wrist_flexion`"), "{err}");
     }
 }

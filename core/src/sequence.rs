@@ -1,7 +1,8 @@
 //! The sequence file and its frames (INTERFACES §1): the one input format of
 //! the CLI, the uploads and the synthetic generator. Parsing is serde's; the
 //! checks here turn well-formed JSON with bad values into errors that name
-//! the frame and the field.
+//! the frame and the field. Unknown keys are errors too, so that a misspelt
+//! field is never silently ignored.
 
 use std::collections::BTreeMap;
 
@@ -18,6 +19,7 @@ pub const MARKER_MARGIN: f64 = 1.0;
 
 /// A recorded or synthetic sequence.
 #[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Sequence {
     #[serde(deserialize_with = "from_object")]
     pub camera: Camera,
@@ -107,6 +109,7 @@ pub enum GloveName {
 
 /// One frame: marker candidates, or an image to detect them in.
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Frame {
     /// Timestamp, seconds.
     pub t: f64,
@@ -128,6 +131,7 @@ pub struct Frame {
 
 /// A candidate marker in pixels.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Marker {
     /// The point it marks (unique glove).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -144,6 +148,7 @@ pub struct Marker {
 
 /// Ground truth of a frame: synthetic, or a recording's measured joints.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Truth {
     /// The 21 points in the camera frame, metres.
     pub joints: Vec<[f64; 3]>,
@@ -467,5 +472,45 @@ mod tests {
         );
         fails_with(r#"{"frames": []}"#, &["camera"]);
         fails_with(r#"{"camera": "#, &["line 1"]);
+    }
+
+    #[test]
+    fn an_unknown_key_is_an_error_naming_it_and_where_it_is() {
+        fails_with(
+            &GOOD.replace("\"t\": 0.033", "\"t\": 0.033, \"tt\": 1"),
+            &["frame 1", "frames[1]", "unknown field `tt`"],
+        );
+        fails_with(
+            &GOOD.replace("\"x\": 301.2", "\"x\": 301.2, \"z\": 1"),
+            &["frame 0", "markers[0]", "unknown field `z`"],
+        );
+        fails_with(
+            &GOOD.replace("\"width\": 640", "\"width\": 640, \"k1\": 0.1"),
+            &["camera", "unknown field `k1`"],
+        );
+        fails_with(
+            &GOOD.replace(
+                "\"glove\": \"unique\"",
+                "\"glove\": \"unique\", \"gloves\": 2",
+            ),
+            &["unknown field `gloves`"],
+        );
+        fails_with(
+            &GOOD.replace("\"frames\": [", "\"frames\": [{\"t\": -1, \"markers\": [], \"truth\": {\"joints\": [], \"pose\": 1}},"),
+            &["truth", "unknown field `pose`"],
+        );
+    }
+
+    #[test]
+    fn what_the_generator_writes_reads_back() {
+        let seq = crate::synth::generate(&crate::synth::SynthConfig {
+            frames: 3,
+            ..Default::default()
+        })
+        .unwrap();
+        let text = serde_json::to_string(&seq).unwrap();
+        let (back, _) = Sequence::from_json(&text).unwrap();
+        assert_eq!(back.frames.len(), 3);
+        assert!(back.frames.iter().all(|f| f.truth.is_some()));
     }
 }

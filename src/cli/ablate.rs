@@ -173,9 +173,10 @@ mod tests {
         for (name, change) in mechanisms() {
             let mut value = base.clone();
             merge(&mut value, &change);
-            // A misspelt field would be added beside the real one, which
-            // the round trip through the tuning drops.
-            let config: TrackerConfig = serde_json::from_value(value.clone()).unwrap();
+            // The tuning refuses a misspelt field; the round trip shows
+            // that every value set took.
+            let config: TrackerConfig =
+                serde_json::from_value(value.clone()).unwrap_or_else(|e| panic!("{name}: {e}"));
             assert_eq!(serde_json::to_value(config).unwrap(), value, "{name}");
         }
     }

@@ -19,6 +19,7 @@ use super::workers::{Lane, Overflow, SubmitError, WorkerPool};
 
 /// What a session is created from: `{camera, hand?, glove?}`.
 #[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct SessionSettings {
     #[serde(deserialize_with = "from_object")]
     pub camera: Camera,

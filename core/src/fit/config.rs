@@ -5,10 +5,11 @@ use serde::{Deserialize, Serialize};
 
 /// Loss applied to each marker's squared, σ-normalised distance.
 #[derive(Copy, Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case", tag = "kind")]
+#[serde(rename_all = "snake_case", tag = "kind", deny_unknown_fields)]
 pub enum RobustLoss {
-    /// Plain least squares.
-    Squared,
+    /// Plain least squares. Braces, not a unit variant: serde ignores any
+    /// key beside the tag of a unit variant, so a stray `scale` would pass.
+    Squared {},
     /// Quadratic up to `scale` σ, linear beyond.
     Huber { scale: f64 },
     /// Logarithmic beyond `scale` σ: a far-off wrong marker barely pulls.
@@ -19,7 +20,7 @@ impl RobustLoss {
     /// `(ρ(s), ρ'(s))` for a squared residual `s`.
     pub fn apply(self, s: f64) -> (f64, f64) {
         match self {
-            RobustLoss::Squared => (s, 1.0),
+            RobustLoss::Squared {} => (s, 1.0),
             RobustLoss::Huber { scale } => {
                 let k2 = scale * scale;
                 if s <= k2 {
@@ -43,7 +44,7 @@ impl RobustLoss {
 /// rendered frames (0.25, 0.25, 0.5) lowered the error about 6 %, but they
 /// slowed the simple glove's tentative fits about twofold.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct Stabilisers {
     /// Neighbouring fingers' MCP flexions alike.
     pub mcp_alike: f64,
@@ -91,7 +92,7 @@ impl Default for Stabilisers {
 
 /// Everything that tunes one fit.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct FitConfig {
     /// Marker position noise, pixels (one standard deviation).
     pub marker_sigma_px: f64,
@@ -145,7 +146,7 @@ mod tests {
     #[test]
     fn robust_losses_agree_with_squares_near_zero_and_their_derivatives_are_right() {
         for loss in [
-            RobustLoss::Squared,
+            RobustLoss::Squared {},
             RobustLoss::Huber { scale: 2.0 },
             RobustLoss::Cauchy { scale: 3.0 },
         ] {

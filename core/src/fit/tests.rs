@@ -150,7 +150,7 @@ fn exact_markers_are_fitted_back_to_the_true_joints() {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     let camera = Camera::vga();
     let config = FitConfig {
-        robust_loss: RobustLoss::Squared,
+        robust_loss: RobustLoss::Squared {},
         coupling_weight: 0.0,
         stabilisers: Stabilisers {
             mcp_alike: 0.0,

@@ -154,6 +154,7 @@ const LIMITS_DEG: [[f64; 2]; NUM_ANGLES] = [
 /// hand (x wrist → middle finger, y out of the back, z away from the thumb);
 /// a left hand mirrors them in z when posed.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct HandGeometry {
     /// Which hand; a left hand is the mirror image of the right.
     pub handedness: Handedness,

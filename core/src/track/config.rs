@@ -1,4 +1,6 @@
 //! Tuning of the tracker, one section per stage, every field with its default.
+//! A tuning file may give any subset of the fields; an unknown key is an
+//! error, so a misspelt one cannot silently leave the default in place.
 
 use serde::{Deserialize, Serialize};
 
@@ -6,7 +8,7 @@ use crate::fit::FitConfig;
 
 /// Tuning of the whole tracker.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct TrackerConfig {
     pub fit: FitConfig,
     pub prediction: PredictionConfig,
@@ -24,7 +26,7 @@ pub struct TrackerConfig {
 /// waits for a later frame, so one hard frame cannot stall the frames of
 /// the other sessions on its worker.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct BudgetConfig {
     /// Iterations one frame may take in all; `null` for no limit.
     pub iterations_per_frame: Option<u32>,
@@ -51,7 +53,7 @@ impl Default for BudgetConfig {
 /// pass runs over the hand's centroid depth, each frame measured as well as
 /// its own fit says, and each hand moves along its centroid's view ray.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct DepthSmoothingConfig {
     /// A frame's depth is taken as uncertain by this × depth × RMS ÷ (image
     /// spread × √markers): the scale error of its fit, inflated for what
@@ -99,7 +101,7 @@ impl Default for DepthSmoothingConfig {
 /// steadied alone while the frame's fit had traded angle against
 /// orientation error. The orientation is left as tracked.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct AngleSmoothingConfig {
     /// Whether `track` and recorded jobs steady the angles at all.
     pub enabled: bool,
@@ -143,7 +145,7 @@ impl Default for AngleSmoothingConfig {
 /// are kept as keyframes and the palm and bones refitted over them
 /// ([`crate::fit::fit_proportions`]). Measured hands are left as they are.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct ProportionsConfig {
     /// Learn proportions that were assumed.
     pub learn: bool,
@@ -216,7 +218,7 @@ pub enum PredictionModel {
 
 /// Prediction and the motion-continuity term.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct PredictionConfig {
     pub model: PredictionModel,
     /// Scale of the velocity correction (1: the α-β filter's own).
@@ -267,7 +269,7 @@ impl Default for PredictionConfig {
 
 /// Choosing among several candidates for one point (SPEC §6).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct CorrespondenceConfig {
     /// The nearest candidate wins outright when the next is farther by this
     /// factor plus [`Self::ambiguity_px`]; otherwise tentative fits decide.
@@ -346,7 +348,7 @@ impl Default for CorrespondenceConfig {
 /// Quality thresholds and recovery (SPEC §5.5). Residuals are measured in
 /// millimetres at the hand's depth, so they mean the same for any camera.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct StatusConfig {
     /// Fewer used markers than this make a frame `uncertain`.
     pub min_markers: usize,
@@ -443,7 +445,7 @@ impl Default for StatusConfig {
 
 /// How the running marker RMS becomes the fit's marker noise.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct AdaptiveSigma {
     /// σ = this × RMS. Below 1 the markers count for a little more than
     /// their scatter says, which keeps a noisy track from lagging its prediction.
@@ -461,5 +463,44 @@ impl Default for AdaptiveSigma {
             min_px: 0.3,
             max_px: 5.0,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sequence::parse_json;
+
+    fn error_of(text: &str) -> String {
+        parse_json::<TrackerConfig>(text).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn a_partial_tuning_parses_and_the_default_round_trips() {
+        let config: TrackerConfig = parse_json(
+            r#"{"fit": {"marker_sigma_px": 2.0}, "budget": {"iterations_per_frame": 90}}"#,
+        )
+        .unwrap();
+        assert_eq!(config.fit.marker_sigma_px, 2.0);
+        assert_eq!(config.budget.iterations_per_frame, Some(90));
+        let text = serde_json::to_string(&TrackerConfig::default()).unwrap();
+        assert_eq!(
+            parse_json::<TrackerConfig>(&text).unwrap(),
+            TrackerConfig::default()
+        );
+    }
+
+    #[test]
+    fn a_misspelt_key_anywhere_in_a_tuning_is_an_error_naming_it() {
+        let e = error_of(r#"{"fitt": {"marker_sigma_px": 2.0}}"#);
+        assert!(e.contains("unknown field `fitt`"), "{e}");
+        let e = error_of(r#"{"fit": {"stabilisers": {"hiden_curl": 0.0}}}"#);
+        assert!(e.contains("fit.stabilisers"), "{e}");
+        assert!(e.contains("unknown field `hiden_curl`"), "{e}");
+        let e = error_of(r#"{"status": {"adaptive_sigma": {"min": 0.5}}}"#);
+        assert!(e.contains("unknown field `min`"), "{e}");
+        let e = error_of(r#"{"fit": {"robust_loss": {"kind": "squared", "scale": 2.0}}}"#);
+        assert!(e.contains("unknown field `scale`"), "{e}");
+        assert!(!e.contains('\n'), "one line: {e:?}");
     }
 }
