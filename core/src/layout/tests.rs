@@ -3,7 +3,7 @@ use nalgebra::{Matrix4, Vector3};
 
 use super::*;
 use crate::model::{NUM_ANGLES, Proportions, forward_kinematics};
-use crate::sequence::{Label, Observation};
+use crate::sequence::{Marker, Observation};
 use crate::track::{Tracker, TrackerConfig};
 
 const FPS: f64 = 30.0;
@@ -37,13 +37,7 @@ fn tracked(handedness: Handedness, frames: usize) -> (HandGeometry, Camera, Vec<
                 .enumerate()
                 .map(|(j, p)| {
                     let uv = camera.project(p);
-                    Observation {
-                        label: Label::Joint(Joint::ALL[j]),
-                        u: uv.x,
-                        v: uv.y,
-                        score: 1.0,
-                        area: 0.0,
-                    }
+                    Marker::at(Joint::ALL[j], uv.x, uv.y).observation()
                 })
                 .collect();
             tracker.track(i as f64 / FPS, &observations)
