@@ -444,6 +444,16 @@ async fn bad_session_settings_get_problem_documents() {
         "fx",
     )
     .await;
+    // Cameras no lens can be: they would give joints that are no numbers.
+    for (field, value, says) in [
+        ("fx", json!(5e-324), "fx"),
+        ("distortion", json!([10.0, 10.0, 10.0, 10.0]), "distortion"),
+    ] {
+        let mut camera = json!(Camera::vga());
+        camera[field] = value;
+        let body = json!({"camera": camera}).to_string();
+        assert_problem(post(body, "application/json").await.unwrap(), 422, says).await;
+    }
     let hand = json!({"camera": Camera::vga(), "hand": {"hand_length": 3.0}});
     assert_problem(
         post(hand.to_string(), "application/json").await.unwrap(),
@@ -591,6 +601,11 @@ async fn bad_frames_get_problem_documents_and_the_session_goes_on() {
         "image",
     )
     .await;
+    // A frame refused once fitting has begun (its header was good, its data
+    // is cut off) does not move the session's clock.
+    let cut_off = png_bytes(640, 480)[..64].to_vec();
+    let r = png(cut_off, "?t=1e300").await.unwrap();
+    assert!(r.status().is_client_error(), "{}", r.status());
     assert_problem(
         png(png_claiming(100_000, 100_000), "?t=2").await.unwrap(),
         413,

@@ -34,7 +34,22 @@ pub enum CameraError {
     NotFinite(&'static str),
     #[error("{0} must be at least 1 pixel")]
     ZeroSize(&'static str),
+    #[error("{0} must lie between {1} and {2} pixels for this image size")]
+    OutOfRange(&'static str, f64, f64),
+    #[error("distortion {0}")]
+    Distortion(String),
 }
+
+/// A focal length may be this share of the image size at least (a field of
+/// view of 169°, past what the distortion model describes) and this many
+/// times it at most (0.06°).
+const FOCAL_RANGE: [f64; 2] = [0.05, 1000.0];
+
+/// Largest tangential coefficient a lens has (real ones are below 0.01).
+const MAX_TANGENTIAL: f64 = 0.1;
+
+/// How far lens distortion may scale a radius within the image.
+const RADIAL_RANGE: [f64; 2] = [0.25, 4.0];
 
 /// Points closer than this to the camera plane are clamped so projection stays finite.
 const MIN_DEPTH: f64 = 1e-4;
@@ -67,7 +82,10 @@ impl Camera {
         }
     }
 
-    /// Checks that every intrinsic is usable.
+    /// Checks that every intrinsic is usable and that together they are a
+    /// camera a pinhole with this distortion can be: a field of view below
+    /// 169°, the principal point near the image, and a lens model that maps
+    /// the image one to one.
     pub fn validate(&self) -> Result<(), CameraError> {
         for (name, v) in [("fx", self.fx), ("fy", self.fy)] {
             if !(v.is_finite() && v > 0.0) {
@@ -85,10 +103,60 @@ impl Camera {
         if self.height == 0 {
             return Err(CameraError::ZeroSize("height"));
         }
-        if let Some(d) = self.distortion
-            && d.iter().any(|k| !k.is_finite())
-        {
-            return Err(CameraError::NotFinite("distortion"));
+        let (w, h) = (f64::from(self.width), f64::from(self.height));
+        for (name, v, size) in [("fx", self.fx, w), ("fy", self.fy, h)] {
+            let [lo, hi] = FOCAL_RANGE.map(|k| k * size);
+            if !(lo..=hi).contains(&v) {
+                return Err(CameraError::OutOfRange(name, lo, hi));
+            }
+        }
+        for (name, v, size) in [("cx", self.cx, w), ("cy", self.cy, h)] {
+            if !(-size..=2.0 * size).contains(&v) {
+                return Err(CameraError::OutOfRange(name, -size, 2.0 * size));
+            }
+        }
+        if let Some(d) = self.distortion {
+            if d.iter().any(|k| !k.is_finite()) {
+                return Err(CameraError::NotFinite("distortion"));
+            }
+            self.check_distortion(d)?;
+        }
+        Ok(())
+    }
+
+    /// Whether the lens model maps the image one to one and scales no
+    /// radius in it out of [`RADIAL_RANGE`]: checked on rays toward 24
+    /// directions out to the image's corners.
+    fn check_distortion(&self, k: [f64; 4]) -> Result<(), CameraError> {
+        if k[2].abs() > MAX_TANGENTIAL || k[3].abs() > MAX_TANGENTIAL {
+            return Err(CameraError::Distortion(format!(
+                "p1 and p2 must be within ±{MAX_TANGENTIAL}"
+            )));
+        }
+        let (w, h) = (f64::from(self.width), f64::from(self.height));
+        let reach = [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h)]
+            .iter()
+            .map(|(u, v)| ((u - self.cx) / self.fx).hypot((v - self.cy) / self.fy))
+            .fold(0.0, f64::max);
+        for step in 1..=32 {
+            let r = reach * f64::from(step) / 32.0;
+            for a in 0..24 {
+                let (sin, cos) = (f64::from(a) * std::f64::consts::PI / 12.0).sin_cos();
+                let (x, y) = (r * cos, r * sin);
+                let (xd, yd, jacobian) = distort_with_jacobian(k, x, y);
+                let scale = xd.hypot(yd) / r;
+                if !(RADIAL_RANGE[0]..=RADIAL_RANGE[1]).contains(&scale) {
+                    return Err(CameraError::Distortion(format!(
+                        "scales the image's radius {r:.3} by {scale:.3}, outside {:?}",
+                        RADIAL_RANGE
+                    )));
+                }
+                if jacobian.determinant() <= 0.0 {
+                    return Err(CameraError::Distortion(format!(
+                        "folds the image over at radius {r:.3}: it is not a lens within this image"
+                    )));
+                }
+            }
         }
         Ok(())
     }
@@ -216,6 +284,40 @@ mod tests {
         let p = Vector3::new(0.12, -0.08, 0.5);
         let ray = cam.unproject(&cam.project(&p));
         assert_relative_eq!(ray * p.z, p, epsilon = 1e-9);
+    }
+
+    #[test]
+    fn cameras_no_pinhole_with_that_lens_can_be_are_refused() {
+        let with = |tweak: fn(&mut Camera)| {
+            let mut c = Camera::vga();
+            tweak(&mut c);
+            c.validate().map_err(|e| e.to_string())
+        };
+        assert!(with(|c| c.distortion = Some([-0.21, 0.05, 0.001, -0.0015])).is_ok());
+        assert!(with(|c| c.distortion = Some([0.12, -0.25, 0.0, 0.0])).is_ok());
+        let e = with(|c| c.distortion = Some([10.0, 10.0, 10.0, 10.0])).unwrap_err();
+        assert!(e.contains("p1 and p2"), "{e}");
+        let e = with(|c| c.distortion = Some([10.0, 10.0, 0.0, 0.0])).unwrap_err();
+        assert!(e.contains("scales"), "{e}");
+        let e = with(|c| c.distortion = Some([-1.5, 0.0, 0.0, 0.0])).unwrap_err();
+        assert!(e.contains("distortion"), "{e}");
+        let e = with(|c| c.fx = 5e-324).unwrap_err();
+        assert!(e.contains("fx") && e.contains("between"), "{e}");
+        let e = with(|c| c.fy = 1e9).unwrap_err();
+        assert!(e.contains("fy"), "{e}");
+        let e = with(|c| c.cx = 1e6).unwrap_err();
+        assert!(e.contains("cx"), "{e}");
+        // A 1280×720 camera with a real calibration's numbers.
+        let real = Camera {
+            fx: 923.648,
+            fy: 923.759,
+            cx: 640.047,
+            cy: 362.336,
+            width: 1280,
+            height: 720,
+            distortion: None,
+        };
+        assert!(real.validate().is_ok());
     }
 
     #[test]

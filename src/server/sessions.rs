@@ -193,6 +193,7 @@ impl Session {
             )));
         }
         let session = self.clone();
+        let before = progress.last_t;
         let work = Box::new(move || {
             let result = match input {
                 FrameInput::Markers(observations) => Ok(observations),
@@ -201,9 +202,15 @@ impl Session {
             .and_then(|observations| {
                 fit_frame(&mut lock(&session.tracker), t, &observations, source)
             });
-            if let Ok(d) = &result {
-                lock(&session.progress).last_descriptor = Some(d.clone());
+            let mut progress = lock(&session.progress);
+            match &result {
+                Ok(d) => progress.last_descriptor = Some(d.clone()),
+                // A frame that came to nothing does not move the clock,
+                // unless a later one has already been taken.
+                Err(_) if progress.last_t == Some(t) => progress.last_t = before,
+                Err(_) => {}
             }
+            drop(progress);
             deliver(result);
         });
         let dropped = self.lane.submit(work, overflow).map_err(|e| match e {

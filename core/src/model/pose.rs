@@ -26,6 +26,13 @@ pub struct Pose {
 }
 
 impl Pose {
+    /// Whether every number of the pose is finite.
+    pub fn is_finite(&self) -> bool {
+        self.position.iter().all(|x| x.is_finite())
+            && self.orientation.coords.iter().all(|x| x.is_finite())
+            && self.angles.iter().all(|x| x.is_finite())
+    }
+
     /// A pose with the given placement and angles.
     pub fn new(
         position: Vector3<f64>,

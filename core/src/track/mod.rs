@@ -275,8 +275,10 @@ impl Tracker {
             Some(pred) => self.follow(pred, t),
             None => self.start(),
         };
-        let Some(outcome) = outcome else {
-            return self.unsupported(frame, t, predicted);
+        // A fit that left the numbers (input no camera could have made)
+        // is no fit.
+        let Some(outcome) = outcome.filter(|o| o.fit.pose.is_finite()) else {
+            return self.unsupported(frame, t, predicted.filter(Pose::is_finite));
         };
         let status = self.status_of(&outcome, t);
         self.remember(&outcome, status, t);
@@ -347,6 +349,10 @@ impl Tracker {
                 .map(|o| (Vector2::new(o.u, o.v), o.area)),
         );
         for (i, o) in observations.iter().enumerate() {
+            // A candidate at no number is no candidate.
+            if !(o.u.is_finite() && o.v.is_finite() && o.score.is_finite()) {
+                continue;
+            }
             let joint = match o.label {
                 Label::Joint(joint) => joint,
                 Label::Finger(finger) => {
@@ -1013,7 +1019,8 @@ impl Tracker {
         let used = outcome.targets.count() as f64;
         let rejected = outcome.rejected.iter().filter(|r| **r).count() as f64;
         let contested = rejected > s.rejected_share * (used + rejected);
-        if rms_mm > s.lost_rms_mm
+        // Written so that a residual that is no number is lost too.
+        if !(rms_mm <= s.lost_rms_mm && outcome.fit.cost.total().is_finite())
             || rejected >= used
             || (!supported && t - self.last_supported > s.max_coast)
         {
@@ -1118,6 +1125,7 @@ impl Tracker {
             .or(guess)
             .or(self.last_good)
             .or_else(|| self.acquisition.rough_guess())
+            .filter(Pose::is_finite)
             .unwrap_or_else(|| self.default_pose());
         if status == Status::Lost {
             self.motion = None;

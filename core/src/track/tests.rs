@@ -904,3 +904,40 @@ fn a_frame_budget_bounds_every_frame_and_the_search_it_cuts_short_goes_on_over_l
         1000.0 * late(&unbounded.1)
     );
 }
+
+#[test]
+fn numbers_no_camera_makes_never_give_a_tracking_frame_or_a_non_finite_joint() {
+    let hand = HandGeometry::from_hand_length(0.18, Handedness::Right).unwrap();
+    let camera = Camera::vga();
+    let mut tracker = Tracker::new(camera.clone(), hand.clone(), TrackerConfig::default());
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    for i in 0..20 {
+        let mut observations = markers(&hand, &camera, &path(i, 30.0), 0.0, &mut rng);
+        // Some numbers broken, then all.
+        let broken = match i {
+            0..10 => 0,
+            10..15 => 3,
+            _ => 1,
+        };
+        if broken > 0 {
+            for o in observations.iter_mut().step_by(broken) {
+                o.u = if i % 2 == 0 { f64::NAN } else { 1e300 };
+            }
+        }
+        let d = tracker.track(i as f64 / 30.0, &observations);
+        assert!(
+            d.joints.iter().flatten().all(|x| x.is_finite()),
+            "frame {i}"
+        );
+        assert!(d.params.position.iter().all(|x| x.is_finite()), "frame {i}");
+        if broken == 1 {
+            assert_ne!(
+                d.status,
+                Status::Tracking,
+                "frame {i}: {:?} {:?}",
+                d.used,
+                d.quality
+            );
+        }
+    }
+}
