@@ -1030,6 +1030,34 @@ async fn a_silent_peer_is_disconnected_after_missed_pings() {
 }
 
 #[tokio::test]
+async fn a_stream_outlives_a_stall_of_the_server_longer_than_its_ping_deadline() {
+    let app = spawn_app_with(|c| {
+        c.ping_interval_ms = 100;
+        c.missed_pings = 3;
+    })
+    .await;
+    let id = app.create_session().await;
+    let mut ws = app.connect(&id).await;
+    assert_eq!(next_json(&mut ws).await["type"], "hello");
+    ws.send(Message::Text(frame(0.0).to_string().into()))
+        .await
+        .unwrap();
+    assert_eq!(next_json(&mut ws).await["type"], "descriptor");
+    // The test's runtime runs the server too: blocking it stalls the server
+    // for ten times its ping deadline, as a SIGSTOP or a paused VM does.
+    std::thread::sleep(Duration::from_secs(3));
+    // The server wakes to its overdue ping tick before it reads anything.
+    tokio::time::sleep(Duration::from_millis(50)).await;
+    ws.send(Message::Text(frame(0.1).to_string().into()))
+        .await
+        .unwrap();
+    let m = next_json(&mut ws).await;
+    assert_eq!(m["type"], "descriptor", "{m}");
+    assert_eq!(app.session(&id).await["streams"], 1);
+    app.shutdown().await;
+}
+
+#[tokio::test]
 async fn a_flooding_stream_drops_its_oldest_frames_and_says_how_many() {
     let app = spawn_app_with(|c| {
         c.workers = 1;

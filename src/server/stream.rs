@@ -479,6 +479,8 @@ async fn write_loop(
         return conn.done.cancel();
     }
     let mut ping = tokio::time::interval_at(tokio::time::Instant::now() + ping_every, ping_every);
+    ping.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut last_tick = tokio::time::Instant::now();
     let mut draining_until: Option<tokio::time::Instant> = None;
     let mut closed_at: Option<tokio::time::Instant> = None;
     loop {
@@ -515,6 +517,14 @@ async fn write_loop(
                 ok
             }
             _ = ping.tick(), if closed_at.is_none() => {
+                // A tick far later than due means this process stalled, not
+                // the peer: what it sent meanwhile is still unread, so its
+                // silence starts over.
+                let now = tokio::time::Instant::now();
+                if now - last_tick > 2 * ping_every {
+                    conn.heard();
+                }
+                last_tick = now;
                 if conn.silent_for() > dead_after {
                     tracing::info!("stream peer silent for {:?}; closing", conn.silent_for());
                     let _ = tokio::time::timeout(Duration::from_millis(200),
