@@ -291,7 +291,7 @@ async fn the_page_is_served_with_its_hooks_and_its_assets_with_their_media_types
         (
             "/web/app.js",
             "text/javascript; charset=utf-8",
-            "new WebSocket(",
+            "from '/client/glovetrack.js'",
         ),
         ("/web/style.css", "text/css; charset=utf-8", "#status"),
     ] {
@@ -299,6 +299,33 @@ async fn the_page_is_served_with_its_hooks_and_its_assets_with_their_media_types
         let asset = app.http.get(app.url(path)).send().await.unwrap();
         assert_eq!(asset.status(), 200, "{path}");
         assert_eq!(asset.headers()["content-type"], media_type, "{path}");
+        assert!(asset.text().await.unwrap().contains(sample), "{path}");
+    }
+    // The client module and its typings: importable from pages of any origin.
+    for (path, media_type, sample) in [
+        (
+            "/client/glovetrack.js",
+            "text/javascript; charset=utf-8",
+            "new WebSocketImpl(",
+        ),
+        (
+            "/client/glovetrack.d.ts",
+            "application/typescript; charset=utf-8",
+            "export class GlovetrackClient",
+        ),
+    ] {
+        let asset = app
+            .http
+            .get(app.url(path))
+            .header("origin", "https://elsewhere.example")
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(asset.status(), 200, "{path}");
+        let headers = asset.headers();
+        assert_eq!(headers["content-type"], media_type, "{path}");
+        assert_eq!(headers["access-control-allow-origin"], "*", "{path}");
+        assert_eq!(headers["cache-control"], "no-cache", "{path}");
         assert!(asset.text().await.unwrap().contains(sample), "{path}");
     }
     let missing = app

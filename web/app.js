@@ -1,8 +1,9 @@
 // The glovetrack page: a 3D view of the fitted hand, the image overlay, the
 // quality panel and three sources (the built-in demo, a webcam, an uploaded
 // sequence). No libraries: the views are small canvas drawings, written by
-// hand so the page works offline from the binary alone.
-'use strict';
+// hand so the page works offline from the binary alone. Sessions, streams
+// and jobs go through the service's client module, as any other page's would.
+import { GlovetrackClient } from '/client/glovetrack.js';
 
 (() => {
   // Point order and names of SPEC §2 and the 20 angles of INTERFACES §2.
@@ -63,6 +64,7 @@
   };
   const live = { received: 0, dropped: 0, arrivals: [], latencies: [] };
   let source = null;
+  const client = new GlovetrackClient();
 
   // ---- small helpers -------------------------------------------------------
 
@@ -74,26 +76,6 @@
     showMessage.timer = setTimeout(() => { ui.message.hidden = true; }, kind === 'error' ? 8000 : 4000);
   }
 
-  // The `detail` of a problem document, or the status line.
-  async function failure(response) {
-    try {
-      const problem = await response.json();
-      if (problem && problem.detail) return new Error(problem.detail);
-    } catch (_) { /* not a problem document */ }
-    return new Error(`${response.status} ${response.statusText}`);
-  }
-
-  async function requestJson(method, path, body) {
-    const response = await fetch(path, {
-      method,
-      headers: body === undefined ? {} : { 'content-type': 'application/json' },
-      body: body === undefined ? undefined : JSON.stringify(body),
-    });
-    if (!response.ok) throw await failure(response);
-    return response.status === 204 ? null : response.json();
-  }
-
-  const wsUrl = (path) => `${location.protocol === 'https:' ? 'wss' : 'ws'}://${location.host}${path}`;
   const finite = (p) => Array.isArray(p) && p.every((v) => typeof v === 'number' && Number.isFinite(v));
   const median = (values) => {
     if (values.length === 0) return NaN;
@@ -527,77 +509,44 @@
 
   // ---- live sessions -----------------------------------------------------------
 
-  // One session and its WebSocket stream. Sequence numbers count from 0 per
-  // connection, as the server counts them, so each descriptor finds the frame
-  // it answers; frames the server dropped are the ones skipped.
-  class SessionStream {
-    constructor(settings, onDescriptor) {
-      this.settings = settings;
-      this.onDescriptor = onDescriptor;
-      this.pending = new Map();
-      this.nextSeq = 0;
-      this.closed = false;
+  // A live source's session and stream. The client module matches each
+  // descriptor to the frame it answers (the `context` a frame was sent
+  // with) and reconnects a broken stream by itself; the page shows the state.
+  async function openLive(settings) {
+    const session = await client.createSession(settings);
+    let opened = false;
+    const stream = session.stream({
+      onDescriptor: (d, info) => onLiveDescriptor(d, info.context || null, info.roundTripMs),
+      onError: (error) => { if (opened) showMessage(error.seq !== undefined ? `Frame ${error.seq}: ${error.detail}` : error.message); },
+      onStatus: (status) => {
+        if (!opened || source !== run.owner) return;
+        if (status.state === 'reconnecting') {
+          setStatus('reconnecting');
+          showMessage(`The stream closed (${status.code}${status.reason ? `: ${status.reason}` : ''}); reconnecting…`, 'info');
+        } else if (status.state === 'open' && status.resumed) {
+          showMessage(`Reconnected at frame ${status.hello.frames}.`, 'info');
+        } else if (status.state === 'closed' && status.error) {
+          stopSource();
+          showMessage(`The stream closed: ${status.error.message}`);
+        }
+      },
+    });
+    const run = {
+      owner: source,
+      stream,
+      close() {
+        stream.close();
+        session.delete({ keepalive: true }).catch(() => {});
+      },
+    };
+    try {
+      await stream.ready;
+    } catch (error) {
+      run.close();
+      throw error;
     }
-
-    async open() {
-      const { id } = await requestJson('POST', '/v1/sessions', this.settings);
-      this.id = id;
-      const socket = new WebSocket(wsUrl(`/v1/sessions/${encodeURIComponent(id)}/stream`));
-      socket.binaryType = 'arraybuffer';
-      this.socket = socket;
-      await new Promise((resolve, reject) => {
-        socket.onmessage = (e) => {
-          const hello = JSON.parse(e.data);
-          if (hello.type === 'hello') resolve();
-          else reject(new Error(`the stream began with ${hello.type}, not hello`));
-        };
-        socket.onclose = (e) => reject(new Error(`the stream closed (${e.code}) before it began`));
-      });
-      socket.onmessage = (e) => this.receive(e.data);
-      socket.onclose = (e) => {
-        if (this.closed) return;
-        this.closed = true;
-        stopSource();
-        showMessage(`The stream closed (${e.code}${e.reason ? `: ${e.reason}` : ''}).`);
-      };
-    }
-
-    get inFlight() { return this.pending.size; }
-    get buffered() { return this.socket ? this.socket.bufferedAmount : 0; }
-
-    send(payload, frame) {
-      if (this.closed || this.socket.readyState !== WebSocket.OPEN) return;
-      this.pending.set(this.nextSeq++, { sentAt: performance.now(), frame });
-      this.socket.send(payload);
-    }
-
-    receive(data) {
-      let message;
-      try {
-        message = JSON.parse(data);
-      } catch (_) {
-        return;
-      }
-      for (const seq of this.pending.keys()) {
-        if (seq >= message.seq) break;
-        this.pending.delete(seq);
-      }
-      const sent = this.pending.get(message.seq);
-      this.pending.delete(message.seq);
-      if (message.type === 'descriptor') {
-        this.onDescriptor(message, sent ? sent.frame : null, sent ? performance.now() - sent.sentAt : NaN);
-      } else if (message.type === 'error') {
-        showMessage(`Frame ${message.seq}: ${message.detail}`);
-      }
-    }
-
-    close() {
-      if (this.socket && !this.closed) {
-        this.closed = true;
-        this.socket.close(1000);
-      }
-      if (this.id) fetch(`/v1/sessions/${encodeURIComponent(this.id)}`, { method: 'DELETE', keepalive: true }).catch(() => {});
-    }
+    opened = true;
+    return run;
   }
 
   // A descriptor from a live stream, with the frame it answers.
@@ -662,15 +611,14 @@
   // looped with timestamps that keep increasing.
   function startDemo() {
     return start(ui.demo, async () => {
-      const response = await fetch('/v1/demo/sequence');
-      if (!response.ok) throw await failure(response);
-      const sequence = await response.json();
+      const sequence = await client.demoSequence();
       const frames = sequence.frames;
-      const stream = new SessionStream({ camera: sequence.camera, hand: sequence.hand, glove: sequence.glove }, onLiveDescriptor);
-      const run = { stop: () => { clearTimeout(run.timer); stream.close(); } };
+      const run = { stop: () => { clearTimeout(run.timer); if (run.live) run.live.close(); } };
       source = run;
-      await stream.open();
-      if (source !== run) return;
+      const live = await openLive({ camera: sequence.camera, hand: sequence.hand, glove: sequence.glove });
+      if (source !== run) { live.close(); return; }
+      run.live = live;
+      const { stream } = live;
       resetViews(sequence.camera);
       const first = frames[0].t;
       const interval = frames.length > 1 ? (frames[frames.length - 1].t - first) / (frames.length - 1) : 1 / 30;
@@ -683,7 +631,7 @@
         while (due() <= performance.now() && sent < 3) {
           const frame = frames[index];
           const t = loop * period + frame.t - first;
-          stream.send(JSON.stringify({ t, markers: frame.markers || [] }),
+          stream.send({ t, markers: frame.markers || [] },
             { markers: frame.markers, truth: frame.truth && frame.truth.joints });
           sent += 1;
           index += 1;
@@ -742,18 +690,19 @@
       video.muted = true;
       video.playsInline = true;
       video.srcObject = media;
-      const stream = new SessionStream({ camera, hand: { handedness }, glove }, onLiveDescriptor);
       const run = {
         stop: () => {
           clearInterval(run.timer);
           for (const track of media.getTracks()) track.stop();
-          stream.close();
+          if (run.live) run.live.close();
         },
       };
       source = run;
       await video.play();
-      await stream.open();
-      if (source !== run) return;
+      const live = await openLive({ camera, hand: { handedness }, glove });
+      if (source !== run) { live.close(); return; }
+      run.live = live;
+      const { stream } = live;
       resetViews(camera);
       const canvas = document.createElement('canvas');
       canvas.width = camera.width;
@@ -781,12 +730,12 @@
         if (raw) {
           new DataView(raw).setFloat64(16, (performance.now() - started) / 1000, true);
           new Uint8Array(raw, 24).set(context.getImageData(0, 0, camera.width, camera.height).data);
-          stream.send(raw, null);
+          stream.sendImage(raw);
         } else {
           encodingBusy = true;
           canvas.toBlob((blob) => {
             encodingBusy = false;
-            if (blob && source === run) blob.arrayBuffer().then((bytes) => stream.send(bytes, null));
+            if (blob && source === run) stream.sendImage(blob);
           }, 'image/jpeg', 0.85);
         }
       }, 1000 / 30);
@@ -813,24 +762,6 @@
 
   const baseName = (path) => path.split(/[\\/]/).pop();
 
-  // Posts with upload progress (fetch reports none); resolves to the JSON answer.
-  function upload(path, body, contentType, onProgress) {
-    return new Promise((resolve, reject) => {
-      const request = new XMLHttpRequest();
-      request.open('POST', path);
-      if (contentType) request.setRequestHeader('content-type', contentType);
-      request.upload.onprogress = (e) => { if (e.lengthComputable) onProgress(e.loaded / e.total); };
-      request.onerror = () => reject(new Error('the upload failed (network error)'));
-      request.onload = () => {
-        let answer = null;
-        try { answer = JSON.parse(request.responseText); } catch (_) { /* handled below */ }
-        if (request.status >= 200 && request.status < 300 && answer) resolve(answer);
-        else reject(new Error((answer && answer.detail) || `upload: ${request.status} ${request.statusText}`));
-      };
-      request.send(body);
-    });
-  }
-
   const sleep = (ms) => new Promise((resolve) => setTimeout(resolve, ms));
 
   // A sequence file (and the images it names) uploaded as a job, its
@@ -851,7 +782,7 @@
       }
       const images = new Map(files.filter((f) => f !== file).map((f) => [f.name, f]));
       const imageFor = (path) => images.get(path) || images.get(baseName(path));
-      let body = text, contentType = 'application/json';
+      let body = text;
       const named = [...new Set(sequence.frames.filter((f) => f.image && !f.image_base64).map((f) => f.image))];
       if (named.length) {
         const absent = named.filter((path) => !imageFor(path));
@@ -859,7 +790,6 @@
         body = new FormData();
         body.append('sequence', new Blob([text], { type: 'application/json' }), file.name);
         for (const path of named) body.append(path, imageFor(path), baseName(path));
-        contentType = null;
       }
       const run = {
         urls: [],
@@ -881,20 +811,18 @@
       };
       progress(`Uploading ${file.name}`, 0);
       setStatus('uploading');
-      const { job } = await upload('/v1/sequences', body, contentType, (share) => progress(`Uploading ${file.name}`, share));
+      const job = await client.uploadSequence(body, { onProgress: (share) => progress(`Uploading ${file.name}`, share) });
       setStatus('fitting');
       let state;
       for (;;) {
-        state = await requestJson('GET', `/v1/jobs/${encodeURIComponent(job)}`);
+        state = await client.job(job);
         progress(`Fitting ${state.frames_done} / ${state.frames} frames`, state.progress);
         if (state.state === 'done' || state.state === 'failed' || run.stopped) break;
         await sleep(150);
       }
       if (run.stopped) return;
       if (state.state === 'failed') throw new Error(`The job failed: ${state.error || 'no reason given'}`);
-      const response = await fetch(`/v1/jobs/${encodeURIComponent(job)}/descriptors`);
-      if (!response.ok) throw await failure(response);
-      const descriptors = (await response.text()).split('\n').filter((l) => l.trim()).map((l) => JSON.parse(l));
+      const descriptors = await client.jobDescriptors(job);
       if (run.stopped) return;
       ui.frames.textContent = String(descriptors.length);
       ui.job.hidden = true;

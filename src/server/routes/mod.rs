@@ -34,6 +34,8 @@ pub fn router(config: &ServerConfig) -> OpenApiRouter<AppState> {
         .route("/", get(web::get_index))
         .route("/web/app.js", get(web::get_app_js))
         .route("/web/style.css", get(web::get_style_css))
+        .route("/client/glovetrack.js", get(web::get_client_js))
+        .route("/client/glovetrack.d.ts", get(web::get_client_types))
         .routes(routes!(web::get_demo_sequence));
     OpenApiRouter::with_openapi(openapi::base())
         .merge(small)

@@ -2,7 +2,8 @@
 //! the demo sequence it plays.
 //!
 //! The page's files live in `web/` and are embedded at build time, so the
-//! binary serves them with no network and nothing from another host.
+//! binary serves them with no network and nothing from another host. So is
+//! the client module in `web/client/`, which pages of any origin may import.
 
 use axum::Json;
 use axum::http::header;
@@ -16,6 +17,8 @@ use crate::server::schemas::SequenceDoc;
 const INDEX_HTML: &str = include_str!("../../../web/index.html");
 const APP_JS: &str = include_str!("../../../web/app.js");
 const STYLE_CSS: &str = include_str!("../../../web/style.css");
+const CLIENT_JS: &str = include_str!("../../../web/client/glovetrack.js");
+const CLIENT_TYPES: &str = include_str!("../../../web/client/glovetrack.d.ts");
 
 /// The page may load only from this service: scripts, styles, images (frames
 /// come as data and blob URLs), WebSocket and fetches included.
@@ -51,6 +54,33 @@ pub async fn get_app_js() -> impl IntoResponse {
 /// `GET /web/style.css`: the page's style sheet.
 pub async fn get_style_css() -> impl IntoResponse {
     asset("text/css; charset=utf-8", STYLE_CSS)
+}
+
+/// A public file of the client module: any page may import it, and a module
+/// script from another origin is fetched in CORS mode, so it carries
+/// `Access-Control-Allow-Origin: *` (it holds no secret and sets no cookie).
+fn client_asset(media_type: &'static str, body: &'static str) -> impl IntoResponse {
+    (
+        [(header::ACCESS_CONTROL_ALLOW_ORIGIN, "*")],
+        asset(media_type, body),
+    )
+}
+
+/// `GET /client/glovetrack.js`: the client module (an ES module, no dependencies).
+pub async fn get_client_js() -> impl IntoResponse {
+    (
+        // Deno and other TypeScript tools find a module URL's typings here.
+        [(
+            header::HeaderName::from_static("x-typescript-types"),
+            "/client/glovetrack.d.ts",
+        )],
+        client_asset("text/javascript; charset=utf-8", CLIENT_JS),
+    )
+}
+
+/// `GET /client/glovetrack.d.ts`: the client module's TypeScript typings.
+pub async fn get_client_types() -> impl IntoResponse {
+    client_asset("application/typescript; charset=utf-8", CLIENT_TYPES)
 }
 
 /// A built-in synthetic sequence (300 frames at 30 fps, markers with noise and
