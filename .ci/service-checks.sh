@@ -4,14 +4,15 @@
 #   .ci/service-checks.sh [BINARY]      (default: target/release/glovetrack,
 #                                        else target/debug/glovetrack)
 #
-# Installs schemathesis and kosoku from PyPI into a virtualenv, starts
-# `BINARY serve` on a free loopback port, then runs
+# Installs schemathesis, kosoku, requests and websockets from PyPI into a
+# virtualenv, starts `BINARY serve` on a free loopback port, then runs
 #   1. schemathesis against the served /openapi.json with every check
-#      (settings and their reasons: .ci/schemathesis.toml), and
+#      (settings and their reasons: .ci/schemathesis.toml),
 #   2. the Autobahn WebSocket cases (kosoku) against the stream route of a
 #      fresh session in echo mode (`?echo=true`: the stream's own socket
-#      handling, answering each message with itself as Autobahn expects).
-# Exits non-zero when either finds a failure.
+#      handling, answering each message with itself as Autobahn expects), and
+#   3. the Python example examples/python/stream.py, as a user would run it.
+# Exits non-zero when any finds a failure.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -23,10 +24,11 @@ fi
 [ -x "$binary" ] || { echo "service-checks: no binary at $binary" >&2; exit 2; }
 
 venv="${SERVICE_CHECKS_VENV:-target/service-checks-venv}"
-if [ ! -x "$venv/bin/schemathesis" ] || [ ! -x "$venv/bin/kosoku" ]; then
+if [ ! -x "$venv/bin/schemathesis" ] || [ ! -x "$venv/bin/kosoku" ] \
+    || ! "$venv/bin/python" -c 'import requests, websockets.sync.client' 2>/dev/null; then
   python3 -m venv "$venv"
   "$venv/bin/pip" install --quiet --upgrade pip
-  "$venv/bin/pip" install --quiet schemathesis kosoku==0.1.0
+  "$venv/bin/pip" install --quiet schemathesis kosoku==0.1.0 requests 'websockets>=13'
 fi
 venv="$(realpath "$venv")"
 
@@ -78,6 +80,21 @@ fi
 if grep -q "cases failed" "$reports/summary.txt"; then
   status=1
 fi
+
+echo "== Python example (examples/python/stream.py)"
+# 30 demo frames in two layouts; each must come back as a descriptor and the
+# hand be found within them.
+for layout in native webxr; do
+  out="$(mktemp)"
+  if "$venv/bin/python" examples/python/stream.py --url "$base" --layout "$layout" --frames 30 >"$out" 2>&1 \
+      && [ "$(grep -c '^frame .* wrist ' "$out")" = 30 ] && tail -n 1 "$out" | grep -q ' tracking '; then
+    echo "stream.py --layout $layout: 30 descriptors, $(grep -c ' tracking ' "$out") tracking"
+  else
+    echo "service-checks: stream.py --layout $layout failed:" >&2
+    cat "$out" >&2
+    status=1
+  fi
+done
 
 if grep -qi "panicked" "$log"; then
   echo "service-checks: the server panicked:" >&2
