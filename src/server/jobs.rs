@@ -347,7 +347,7 @@ impl JobRegistry {
                 finished: None,
             }),
         });
-        let lane = pool.lane(1);
+        let lane = pool.background_lane(1);
         let (first_job, first_lane) = (job.clone(), lane.clone());
         lane.submit(
             Box::new(move || step(first_job, run, first_lane)),

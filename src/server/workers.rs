@@ -5,6 +5,9 @@
 //! at a time, in order; the pool serves ready lanes round-robin, so one busy
 //! session cannot starve the others. Both queues are bounded: a lane holds at
 //! most `depth` items, the pool at most `capacity` items over all lanes.
+//! Background lanes (jobs) wait while a live lane is ready, and with more
+//! than one thread they never hold every thread: one is always left for
+//! live frames.
 //!
 //! Written by hand rather than with `spawn_blocking` (whose pool grows to 512
 //! threads and gives no backpressure) or a channel crate (a lane must be in
@@ -57,13 +60,42 @@ struct Shared {
 
 struct Ready {
     lanes: VecDeque<Arc<Lane>>,
+    background: VecDeque<Arc<Lane>>,
+    /// Workers running a background item now, and the most that may.
+    busy_background: usize,
+    max_background: usize,
     stopping: bool,
+}
+
+impl Ready {
+    fn push(&mut self, lane: Arc<Lane>) {
+        if lane.background {
+            self.background.push_back(lane);
+        } else {
+            self.lanes.push_back(lane);
+        }
+    }
+
+    /// The next lane a worker may take: a live one first.
+    fn pop(&mut self) -> Option<Arc<Lane>> {
+        if let Some(lane) = self.lanes.pop_front() {
+            return Some(lane);
+        }
+        if self.busy_background >= self.max_background {
+            return None;
+        }
+        let lane = self.background.pop_front()?;
+        self.busy_background += 1;
+        Some(lane)
+    }
 }
 
 /// An ordered queue of work for one session or job.
 pub struct Lane {
     state: Mutex<LaneState>,
     depth: usize,
+    /// Work that may wait for live frames (jobs).
+    background: bool,
     pool: Arc<Shared>,
 }
 
@@ -82,16 +114,20 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
 impl WorkerPool {
     /// Starts `threads` workers sharing a queue of `capacity` items.
     pub fn start(threads: usize, capacity: usize) -> Arc<WorkerPool> {
+        let threads = threads.max(1);
         let shared = Arc::new(Shared {
             ready: Mutex::new(Ready {
                 lanes: VecDeque::new(),
+                background: VecDeque::new(),
+                busy_background: 0,
+                max_background: (threads - 1).max(1),
                 stopping: false,
             }),
             wake: Condvar::new(),
             pending: AtomicUsize::new(0),
             capacity: capacity.max(1),
         });
-        let handles = (0..threads.max(1))
+        let handles = (0..threads)
             .map(|i| {
                 let shared = shared.clone();
                 std::thread::Builder::new()
@@ -106,14 +142,24 @@ impl WorkerPool {
         })
     }
 
-    /// A new, empty lane holding at most `depth` pending items.
+    /// A new, empty lane of live work holding at most `depth` pending items.
     pub fn lane(&self, depth: usize) -> Arc<Lane> {
+        self.new_lane(depth, false)
+    }
+
+    /// A new, empty lane of work that waits for live work (a job).
+    pub fn background_lane(&self, depth: usize) -> Arc<Lane> {
+        self.new_lane(depth, true)
+    }
+
+    fn new_lane(&self, depth: usize, background: bool) -> Arc<Lane> {
         Arc::new(Lane {
             state: Mutex::new(LaneState {
                 items: VecDeque::new(),
                 scheduled: false,
             }),
             depth: depth.max(1),
+            background,
             pool: self.shared.clone(),
         })
     }
@@ -172,7 +218,7 @@ impl Lane {
         if !state.scheduled {
             state.scheduled = true;
             drop(state);
-            lock(&pool.ready).lanes.push_back(self.clone());
+            lock(&pool.ready).push(self.clone());
             pool.wake.notify_one();
         }
         Ok(dropped)
@@ -195,10 +241,10 @@ fn worker_loop(shared: &Shared) {
         let lane = {
             let mut ready = lock(&shared.ready);
             loop {
-                if let Some(lane) = ready.lanes.pop_front() {
+                if let Some(lane) = ready.pop() {
                     break lane;
                 }
-                if ready.stopping {
+                if ready.stopping && ready.lanes.is_empty() && ready.background.is_empty() {
                     return;
                 }
                 ready = shared.wake.wait(ready).unwrap_or_else(|e| e.into_inner());
@@ -215,12 +261,17 @@ fn worker_loop(shared: &Shared) {
                 tracing::error!("a work item panicked; its lane goes on");
             }
         }
+        if lane.background {
+            lock(&shared.ready).busy_background -= 1;
+            // A worker held back by the cap may go on.
+            shared.wake.notify_one();
+        }
         let mut state = lock(&lane.state);
         if state.items.is_empty() {
             state.scheduled = false;
         } else {
             drop(state);
-            lock(&shared.ready).lanes.push_back(lane);
+            lock(&shared.ready).push(lane);
             shared.wake.notify_one();
         }
     }
@@ -258,6 +309,44 @@ mod tests {
                 .collect();
             assert_eq!(order, (0..50).collect::<Vec<_>>(), "lane {l}");
         }
+    }
+
+    #[test]
+    fn background_work_leaves_a_thread_for_live_work() {
+        let pool = WorkerPool::start(2, 1000);
+        let (started_tx, started_rx) = mpsc::channel();
+        let (gate_tx, gate_rx) = mpsc::channel::<()>();
+        let gate_rx = Arc::new(Mutex::new(gate_rx));
+        let jobs: Vec<_> = (0..2).map(|_| pool.background_lane(4)).collect();
+        for (k, job) in jobs.iter().enumerate() {
+            let (started, gate) = (started_tx.clone(), gate_rx.clone());
+            job.submit(
+                Box::new(move || {
+                    started.send(k).unwrap_or(());
+                    lock(&gate).recv().unwrap_or(());
+                }),
+                Overflow::Reject,
+            )
+            .unwrap();
+        }
+        let wait = std::time::Duration::from_millis(300);
+        assert_eq!(started_rx.recv_timeout(wait), Ok(0));
+        // The second job waits: the other thread is kept for live frames.
+        assert!(started_rx.recv_timeout(wait).is_err());
+        let (tx, rx) = mpsc::channel();
+        let live = pool.lane(4);
+        for i in 0..3 {
+            let tx = tx.clone();
+            live.submit(Box::new(move || tx.send(i).unwrap_or(())), Overflow::Reject)
+                .unwrap();
+        }
+        for i in 0..3 {
+            assert_eq!(rx.recv_timeout(wait), Ok(i));
+        }
+        gate_tx.send(()).unwrap();
+        assert_eq!(started_rx.recv_timeout(wait), Ok(1));
+        gate_tx.send(()).unwrap();
+        pool.shutdown();
     }
 
     #[test]
