@@ -658,3 +658,36 @@ fn recorded_joints_become_a_scored_sequence_and_a_calibrated_hand_and_bad_ones_a
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(err.contains("frame 3") && err.lines().count() == 1, "{err}");
 }
+
+#[test]
+fn a_bad_token_file_stops_serve_with_a_one_line_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, text: &str| {
+        let path = dir.path().join(name);
+        std::fs::write(&path, text).unwrap();
+        path
+    };
+    let cases = [
+        (write("empty", "# nobody yet\n\n"), "no token"),
+        (write("odd", "fine\nnot fine\n"), "line 2"),
+        (dir.path().join("missing"), "missing"),
+    ];
+    for (path, expect) in cases {
+        let out = glovetrack(&[
+            "serve",
+            "--addr",
+            "127.0.0.1:0",
+            "--token-file",
+            path.to_str().unwrap(),
+        ]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{expect}: {err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+        assert!(err.starts_with("glovetrack: token file"), "{err}");
+        assert!(err.contains(expect), "{err}");
+        assert!(
+            !err.contains("not fine"),
+            "the token is not repeated: {err}"
+        );
+    }
+}

@@ -42,7 +42,7 @@ async fn spawn_app_with(tweak: impl FnOnce(&mut ServerConfig)) -> TestApp {
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let addr = listener.local_addr().unwrap();
     let (stop, stopped) = oneshot::channel::<()>();
-    let done = tokio::spawn(serve(listener, App::new(config), async {
+    let done = tokio::spawn(serve(listener, App::new(config).unwrap(), async {
         let _ = stopped.await;
     }));
     TestApp {
@@ -914,6 +914,341 @@ async fn a_stream_from_a_foreign_origin_is_refused_with_403() {
         "a same-origin page is allowed"
     );
     app.shutdown().await;
+}
+
+const GLOVE_ORIGIN: &str = "https://glove.example";
+
+/// A header of a response as text ("" when absent).
+fn header_text(r: &reqwest::Response, name: &str) -> String {
+    r.headers()
+        .get(name)
+        .map(|v| v.to_str().unwrap().to_lowercase())
+        .unwrap_or_default()
+}
+
+#[tokio::test]
+async fn a_listed_origin_gets_a_204_preflight_and_cors_headers() {
+    let app = spawn_app_with(|c| c.allowed_origins = vec![GLOVE_ORIGIN.into()]).await;
+    let preflight = |origin: &'static str, path: &str| {
+        app.http
+            .request(reqwest::Method::OPTIONS, app.url(path))
+            .header("origin", origin)
+            .header("access-control-request-method", "POST")
+            .header(
+                "access-control-request-headers",
+                "content-type, authorization",
+            )
+            .send()
+    };
+    for path in ["/v1/sessions", "/v1/sessions/abc/frames", "/v1/sequences"] {
+        let r = preflight(GLOVE_ORIGIN, path).await.unwrap();
+        assert_eq!(r.status(), 204, "{path}");
+        assert_eq!(header_text(&r, "access-control-allow-origin"), GLOVE_ORIGIN);
+        assert!(header_text(&r, "vary").contains("origin"), "{path}");
+        let methods = header_text(&r, "access-control-allow-methods");
+        for m in ["get", "post", "delete"] {
+            assert!(methods.contains(m), "{methods}");
+        }
+        let headers = header_text(&r, "access-control-allow-headers");
+        for h in ["content-type", "authorization"] {
+            assert!(headers.contains(h), "{headers}");
+        }
+        assert!(!header_text(&r, "access-control-max-age").is_empty());
+        let exposed = header_text(&r, "access-control-expose-headers");
+        for h in ["location", "retry-after", "x-request-id"] {
+            assert!(exposed.contains(h), "{exposed}");
+        }
+    }
+    // The request itself: the origin echoed, the headers a page needs exposed.
+    let r = app
+        .http
+        .post(app.url("/v1/sessions"))
+        .header("origin", GLOVE_ORIGIN)
+        .json(&json!({"camera": Camera::vga()}))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 201);
+    assert_eq!(header_text(&r, "access-control-allow-origin"), GLOVE_ORIGIN);
+    let exposed = header_text(&r, "access-control-expose-headers");
+    for h in ["location", "retry-after", "x-request-id"] {
+        assert!(exposed.contains(h), "{exposed}");
+    }
+    // An unlisted origin's preflight is refused and allows nothing.
+    let r = preflight("https://evil.example", "/v1/sessions")
+        .await
+        .unwrap();
+    assert!(header_text(&r, "access-control-allow-origin").is_empty());
+    assert!(header_text(&r, "access-control-allow-methods").is_empty());
+    assert_problem(r, 403, "origin").await;
+    // A GET is not refused, but gets no CORS headers, so the page cannot read it.
+    let r = app
+        .http
+        .get(app.url("/healthz"))
+        .header("origin", "https://evil.example")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200);
+    assert!(header_text(&r, "access-control-allow-origin").is_empty());
+    app.shutdown().await;
+}
+
+#[tokio::test]
+async fn a_post_from_an_unlisted_origin_is_refused_with_403() {
+    let app = spawn_app_with(|c| c.allowed_origins = vec![GLOVE_ORIGIN.into()]).await;
+    let settings = json!({"camera": Camera::vga()});
+    let post = |origin: Option<&str>, path: &str, body: &Value| {
+        let mut request = app.http.post(app.url(path)).json(body);
+        if let Some(origin) = origin {
+            request = request.header("origin", origin);
+        }
+        request.send()
+    };
+    let evil = Some("https://evil.example");
+    let r = post(evil, "/v1/sessions", &settings).await.unwrap();
+    assert_problem(r, 403, "--allowed-origins").await;
+    let upload = json!({"camera": Camera::vga(), "frames": [frame(0.0)]});
+    let r = post(evil, "/v1/sequences", &upload).await.unwrap();
+    assert_problem(r, 403, "https://evil.example").await;
+    // Scripts (no Origin), the service's own page and listed pages may.
+    let id = app.create_session().await;
+    let own = format!("http://{}", app.addr);
+    for origin in [Some(own.as_str()), Some(GLOVE_ORIGIN)] {
+        let r = post(origin, "/v1/sessions", &settings).await.unwrap();
+        assert_eq!(r.status(), 201, "{origin:?}");
+    }
+    let r = post(evil, &format!("/v1/sessions/{id}/frames"), &frame(0.0))
+        .await
+        .unwrap();
+    assert_problem(r, 403, "origin").await;
+    let delete = app
+        .http
+        .delete(app.url(&format!("/v1/sessions/{id}")))
+        .header("origin", "https://evil.example")
+        .send()
+        .await
+        .unwrap();
+    assert_problem(delete, 403, "origin").await;
+    assert_eq!(
+        app.session(&id).await["frames"],
+        0,
+        "the refused requests did nothing"
+    );
+    app.shutdown().await;
+}
+
+const TOKEN: &str = "s3cret-Token_1";
+
+/// An app that needs one of the tokens of a token file.
+async fn spawn_app_with_tokens(tweak: impl FnOnce(&mut ServerConfig)) -> TestApp {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("tokens");
+    std::fs::write(
+        &path,
+        format!("# who may use it\n\n{TOKEN}\nanother.token\n"),
+    )
+    .unwrap();
+    spawn_app_with(|c| {
+        c.token_file = Some(path.clone());
+        tweak(c);
+    })
+    .await
+}
+
+#[tokio::test]
+async fn without_a_token_the_api_answers_401_and_health_stays_open() {
+    let app = spawn_app_with_tokens(|c| c.allowed_origins = vec![GLOVE_ORIGIN.into()]).await;
+    let settings = json!({"camera": Camera::vga()});
+    let create = |auth: Option<&str>| {
+        let mut request = app.http.post(app.url("/v1/sessions")).json(&settings);
+        if let Some(auth) = auth {
+            request = request.header("authorization", auth);
+        }
+        request.send()
+    };
+    let r = create(None).await.unwrap();
+    assert_eq!(header_text(&r, "www-authenticate"), "bearer");
+    assert_problem(r, 401, "Authorization: Bearer").await;
+    let r = create(Some("Bearer not-the-token")).await.unwrap();
+    assert_eq!(header_text(&r, "www-authenticate"), "bearer");
+    assert_problem(r, 401, "not one this service accepts").await;
+    assert_problem(create(Some(TOKEN)).await.unwrap(), 401, "Bearer").await;
+    let r = create(Some(&format!("Bearer {TOKEN}"))).await.unwrap();
+    assert_eq!(r.status(), 201);
+    let id = r.json::<Value>().await.unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let r = app
+        .http
+        .get(app.url(&format!("/v1/sessions/{id}")))
+        .bearer_auth("another.token")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200, "every token of the file is accepted");
+    for path in [
+        format!("/v1/sessions/{id}"),
+        "/v1/demo/sequence".into(),
+        "/v1/jobs/nope".into(),
+        "/v1/no-such-route".into(),
+    ] {
+        let r = app.http.get(app.url(&path)).send().await.unwrap();
+        assert_problem(r, 401, "token").await;
+    }
+    for path in [
+        "/healthz",
+        "/readyz",
+        "/metrics",
+        "/",
+        "/web/app.js",
+        "/openapi.json",
+        "/docs/",
+    ] {
+        let r = app.http.get(app.url(path)).send().await.unwrap();
+        assert_eq!(r.status(), 200, "{path} needs no token");
+    }
+    // A preflight needs none, and a listed page can read a 401.
+    let r = app
+        .http
+        .request(reqwest::Method::OPTIONS, app.url("/v1/sessions"))
+        .header("origin", GLOVE_ORIGIN)
+        .header("access-control-request-method", "POST")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 204);
+    let r = app
+        .http
+        .get(app.url(&format!("/v1/sessions/{id}")))
+        .header("origin", GLOVE_ORIGIN)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(header_text(&r, "access-control-allow-origin"), GLOVE_ORIGIN);
+    assert_problem(r, 401, "token").await;
+    app.shutdown().await;
+}
+
+/// Opens a stream offering `protocols` (and `authorization`, if given).
+async fn connect_offering(
+    app: &TestApp,
+    id: &str,
+    protocols: &str,
+    authorization: Option<&str>,
+) -> Result<(Ws, String), u16> {
+    let url = format!("ws://{}/v1/sessions/{id}/stream", app.addr);
+    let mut request = url.as_str().into_client_request().unwrap();
+    let headers = request.headers_mut();
+    if !protocols.is_empty() {
+        headers.insert("sec-websocket-protocol", protocols.parse().unwrap());
+    }
+    if let Some(auth) = authorization {
+        headers.insert("authorization", auth.parse().unwrap());
+    }
+    match tokio_tungstenite::connect_async(request).await {
+        Ok((ws, response)) => {
+            let selected = response
+                .headers()
+                .get("sec-websocket-protocol")
+                .map(|v| v.to_str().unwrap().to_string())
+                .unwrap_or_default();
+            Ok((ws, selected))
+        }
+        Err(tokio_tungstenite::tungstenite::Error::Http(response)) => {
+            Err(response.status().as_u16())
+        }
+        Err(e) => panic!("{e}"),
+    }
+}
+
+#[tokio::test]
+async fn a_stream_accepts_the_token_as_a_websocket_subprotocol() {
+    let app = spawn_app_with_tokens(|_| {}).await;
+    let r = app
+        .http
+        .post(app.url("/v1/sessions"))
+        .bearer_auth(TOKEN)
+        .json(&json!({"camera": Camera::vga()}))
+        .send()
+        .await
+        .unwrap();
+    let id = r.json::<Value>().await.unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let offer = format!("glovetrack, bearer.{TOKEN}");
+    let (mut ws, selected) = connect_offering(&app, &id, &offer, None).await.unwrap();
+    assert_eq!(selected, "glovetrack", "the token entry is never echoed");
+    assert_eq!(next_json(&mut ws).await["type"], "hello");
+    ws.send(Message::text(frame(0.0).to_string()))
+        .await
+        .unwrap();
+    assert_eq!(next_json(&mut ws).await["type"], "descriptor");
+    // A client that can set headers may send the token as usual.
+    let auth = format!("Bearer {TOKEN}");
+    let (mut ws, selected) = connect_offering(&app, &id, "", Some(&auth)).await.unwrap();
+    assert_eq!(selected, "");
+    assert_eq!(next_json(&mut ws).await["type"], "hello");
+    for offer in [
+        "glovetrack",
+        "glovetrack, bearer.wrong",
+        "glovetrack, s3cret-Token_1",
+    ] {
+        assert_eq!(
+            connect_offering(&app, &id, offer, None).await.err(),
+            Some(401),
+            "{offer}"
+        );
+    }
+    app.shutdown().await;
+}
+
+#[tokio::test]
+async fn the_stream_selects_the_glovetrack_subprotocol_when_offered() {
+    let app = spawn_app().await;
+    let id = app.create_session().await;
+    let (mut ws, selected) = connect_offering(&app, &id, "glovetrack", None)
+        .await
+        .unwrap();
+    assert_eq!(selected, "glovetrack");
+    assert_eq!(next_json(&mut ws).await["type"], "hello");
+    // Without tokens a bearer entry is ignored, and still not echoed.
+    let (mut ws, selected) = connect_offering(&app, &id, "bearer.x, glovetrack", None)
+        .await
+        .unwrap();
+    assert_eq!(selected, "glovetrack");
+    assert_eq!(next_json(&mut ws).await["type"], "hello");
+    app.shutdown().await;
+}
+
+#[tokio::test]
+async fn readyz_is_ready_while_serving_and_503_once_shutdown_has_begun() {
+    use tower::ServiceExt;
+    let app = spawn_app().await;
+    let r = app.http.get(app.url("/readyz")).send().await.unwrap();
+    assert_eq!(r.status(), 200);
+    assert_eq!(r.json::<Value>().await.unwrap(), json!({"status": "ready"}));
+    app.shutdown().await;
+    // Once shutdown begins the listener closes, so the draining state is
+    // seen by requests already on their way: asked of the router directly.
+    let state = App::new(ServerConfig {
+        workers: 1,
+        ..ServerConfig::default()
+    })
+    .unwrap();
+    state.shutdown.cancel();
+    let request = axum::http::Request::get("/readyz")
+        .body(axum::body::Body::empty())
+        .unwrap();
+    let response = glovetrack::server::app(state.clone())
+        .oneshot(request)
+        .await
+        .unwrap();
+    assert_eq!(response.status(), 503);
+    assert_eq!(response.headers()["content-type"], PROBLEM_JSON);
+    state.pool.shutdown();
 }
 
 #[tokio::test]

@@ -1,7 +1,8 @@
 //! `glovetrack serve`: the HTTP and WebSocket service (INTERFACES §4).
 
 use super::CliError;
-use crate::server::ServerConfig;
+use crate::server::access::TokenFileError;
+use crate::server::{ServerConfig, StartError};
 
 #[derive(clap::Args, Debug)]
 pub struct ServeArgs {
@@ -14,8 +15,10 @@ pub fn run(args: ServeArgs) -> Result<(), CliError> {
         .enable_all()
         .build()
         .map_err(|e| CliError::Other(format!("cannot start the runtime: {e}")))?;
-    let addr = args.config.addr;
     runtime
         .block_on(crate::server::run(args.config))
-        .map_err(|e| CliError::Other(format!("cannot serve on {addr}: {e}")))
+        .map_err(|e| match e {
+            StartError::Tokens(TokenFileError::Invalid { .. }) => CliError::Input(e.to_string()),
+            _ => CliError::Other(e.to_string()),
+        })
 }

@@ -58,10 +58,18 @@ pub struct ServerConfig {
     /// How long a finished job and its descriptors are kept.
     #[arg(long, env = "GLOVETRACK_JOB_RETENTION_SECS", default_value_t = 600)]
     pub job_retention_secs: u64,
-    /// Origins allowed to open a WebSocket, comma-separated (`*` for any). A
-    /// request without `Origin` (not a browser) and a same-origin page are always allowed.
+    /// Origins whose pages may use the service, comma-separated (`*` for
+    /// any): CORS for REST, and who may open a WebSocket. A preflight or a
+    /// POST, PUT, PATCH or DELETE from another origin is refused (403). A
+    /// request without `Origin` (not a browser) and a same-origin page are
+    /// always allowed.
     #[arg(long, env = "GLOVETRACK_ALLOWED_ORIGINS", value_delimiter = ',')]
     pub allowed_origins: Vec<String>,
+    /// File of bearer tokens, one a line (`#` starts a comment). When given,
+    /// every `/v1/...` route needs `Authorization: Bearer TOKEN`; a stream
+    /// may offer the subprotocol `bearer.TOKEN` instead.
+    #[arg(long, env = "GLOVETRACK_TOKEN_FILE", value_name = "FILE")]
+    pub token_file: Option<std::path::PathBuf>,
     /// Interval of server pings on a WebSocket.
     #[arg(long, env = "GLOVETRACK_PING_INTERVAL_MS", default_value_t = 10_000)]
     pub ping_interval_ms: u64,

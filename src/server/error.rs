@@ -24,7 +24,10 @@ pub enum ApiError {
     /// No such session, job or route (404).
     #[error("{0}")]
     NotFound(String),
-    /// The `Origin` of a WebSocket request is not allowed (403).
+    /// The request needs a bearer token and has no valid one (401).
+    #[error("{0}")]
+    Unauthorized(String),
+    /// The request's `Origin` may not do this (403).
     #[error("{0}")]
     Forbidden(String),
     /// The resource is not in a state that allows this (409).
@@ -75,6 +78,7 @@ impl ApiError {
         match self {
             ApiError::Malformed(_) => StatusCode::BAD_REQUEST,
             ApiError::NotFound(_) => StatusCode::NOT_FOUND,
+            ApiError::Unauthorized(_) => StatusCode::UNAUTHORIZED,
             ApiError::Forbidden(_) => StatusCode::FORBIDDEN,
             ApiError::Conflict(_) => StatusCode::CONFLICT,
             ApiError::TooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
@@ -101,6 +105,7 @@ impl ApiError {
 fn kind_of(status: StatusCode) -> &'static str {
     match status.as_u16() {
         400 => "malformed",
+        401 => "unauthorized",
         403 => "forbidden",
         404 => "not_found",
         405 => "method_not_allowed",
@@ -138,6 +143,9 @@ fn problem_response(status: StatusCode, detail: String) -> Response {
         StatusCode::TOO_MANY_REQUESTS | StatusCode::SERVICE_UNAVAILABLE
     ) {
         headers.insert(header::RETRY_AFTER, HeaderValue::from(RETRY_AFTER_SECS));
+    }
+    if status == StatusCode::UNAUTHORIZED {
+        headers.insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
     }
     response
 }

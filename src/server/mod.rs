@@ -26,6 +26,7 @@ use tower_http::timeout::{RequestBodyTimeoutLayer, TimeoutLayer};
 use tower_http::trace::TraceLayer;
 use utoipa_swagger_ui::SwaggerUi;
 
+pub mod access;
 pub mod configuration;
 pub mod demo;
 pub mod error;
@@ -42,6 +43,7 @@ pub mod workers;
 
 pub use configuration::ServerConfig;
 
+use access::{TokenFileError, Tokens};
 use jobs::JobRegistry;
 use sessions::SessionRegistry;
 use workers::WorkerPool;
@@ -49,6 +51,8 @@ use workers::WorkerPool;
 /// Everything the handlers share.
 pub struct App {
     pub config: ServerConfig,
+    /// The tokens of `--token-file`; without it the API is open.
+    pub tokens: Option<Tokens>,
     pub sessions: SessionRegistry,
     pub jobs: JobRegistry,
     pub pool: Arc<WorkerPool>,
@@ -65,10 +69,20 @@ pub struct App {
 pub type AppState = Arc<App>;
 
 impl App {
-    /// State for `config`; starts the fitting threads.
-    pub fn new(config: ServerConfig) -> AppState {
+    /// State for `config`: reads the token file, starts the fitting threads.
+    pub fn new(config: ServerConfig) -> Result<AppState, TokenFileError> {
+        let tokens = config.token_file.as_deref().map(Tokens::load).transpose()?;
+        if let Some(n) = tokens.as_ref().map(Tokens::not_for_subprotocols)
+            && n > 0
+        {
+            tracing::warn!(
+                tokens = n,
+                "tokens with / or = work in Authorization headers only: browsers cannot offer them as a WebSocket subprotocol"
+            );
+        }
         let pool = WorkerPool::start(config.worker_threads(), config.worker_queue_depth);
-        Arc::new(App {
+        Ok(Arc::new(App {
+            tokens,
             sessions: SessionRegistry::new(
                 config.max_sessions,
                 config.session_queue_depth,
@@ -81,7 +95,7 @@ impl App {
             tasks: TaskTracker::new(),
             stream_slots: Arc::new(Semaphore::new(config.max_streams)),
             config,
-        })
+        }))
     }
 
     /// Sets the gauges that are cheaper to read than to keep current.
@@ -102,8 +116,8 @@ impl App {
 }
 
 /// The router with every route, the docs and the tower layers (tracing,
-/// request ids, compression, problem documents, panics as 500, timeouts,
-/// body limit).
+/// request ids, origin rule and CORS, tokens, compression, problem
+/// documents, panics as 500, timeouts, body limit).
 pub fn app(state: AppState) -> Router {
     let config = &state.config;
     let (router, _) = routes::router(config).split_for_parts();
@@ -116,6 +130,15 @@ pub fn app(state: AppState) -> Router {
                 .layer(TraceLayer::new_for_http())
                 .layer(SetRequestIdLayer::new(request_id.clone(), MakeRequestUuid))
                 .layer(PropagateRequestIdLayer::new(request_id))
+                .layer(axum::middleware::from_fn_with_state(
+                    state.clone(),
+                    access::guard_origin,
+                ))
+                .layer(access::cors(&config.allowed_origins))
+                .layer(axum::middleware::from_fn_with_state(
+                    state.clone(),
+                    access::require_token,
+                ))
                 .layer(CompressionLayer::new())
                 .layer(axum::middleware::from_fn(error::problem_for_bare_errors))
                 // A bug in a handler answers 500 (made a problem document above)
@@ -210,12 +233,29 @@ async fn expire_regularly(state: AppState) {
     }
 }
 
-/// `glovetrack serve`: logs, binds, serves until SIGTERM or SIGINT.
-pub async fn run(config: ServerConfig) -> std::io::Result<()> {
+/// Why `glovetrack serve` could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum StartError {
+    #[error(transparent)]
+    Tokens(#[from] TokenFileError),
+    #[error("cannot serve on {addr}: {source}")]
+    Bind {
+        addr: std::net::SocketAddr,
+        source: std::io::Error,
+    },
+}
+
+/// `glovetrack serve`: logs, reads the token file, binds, serves until
+/// SIGTERM or SIGINT.
+pub async fn run(config: ServerConfig) -> Result<(), StartError> {
     telemetry::init_logging(config.log_json);
-    let listener = TcpListener::bind(config.addr).await?;
-    tracing::info!(addr = %listener.local_addr()?, workers = config.worker_threads(), "listening");
-    serve(listener, App::new(config), shutdown_signal()).await;
+    let addr = config.addr;
+    let state = App::new(config)?;
+    let bind = |source| StartError::Bind { addr, source };
+    let listener = TcpListener::bind(addr).await.map_err(bind)?;
+    let local = listener.local_addr().map_err(bind)?;
+    tracing::info!(addr = %local, workers = state.config.worker_threads(), tokens = state.tokens.is_some(), "listening");
+    serve(listener, state, shutdown_signal()).await;
     Ok(())
 }
 

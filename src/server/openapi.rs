@@ -1,11 +1,14 @@
 //! The OpenAPI 3.1 document, generated from the routes, and the docs page.
 
 use utoipa::OpenApi;
-use utoipa::openapi::OpenApi as Document;
-use utoipa::openapi::RefOr;
-use utoipa::openapi::schema::Schema;
+use utoipa::openapi::content::ContentBuilder;
+use utoipa::openapi::header::HeaderBuilder;
+use utoipa::openapi::response::{Response, ResponseBuilder};
+use utoipa::openapi::schema::{Schema, Type};
+use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityRequirement, SecurityScheme};
+use utoipa::openapi::{ObjectBuilder, OpenApi as Document, Ref, RefOr};
 
-use super::error::Problem;
+use super::error::{PROBLEM_JSON, Problem};
 
 #[derive(OpenApi)]
 #[openapi(
@@ -15,7 +18,7 @@ use super::error::Problem;
     tags(
         (name = "sessions", description = "Live tracking: one session per camera and hand"),
         (name = "jobs", description = "Whole sequences fitted in the background"),
-        (name = "operations", description = "Health and metrics"),
+        (name = "operations", description = "Health, readiness and metrics"),
         (name = "demo", description = "A built-in synthetic sequence, as the web page at `/` plays it")))]
 struct ApiDoc;
 
@@ -36,7 +39,71 @@ pub fn document() -> Document {
     {
         descriptor.example = Some(descriptor_example());
     }
+    describe_access(&mut doc);
     doc
+}
+
+/// What the access layers add to every `/v1/...` operation: the bearer
+/// token (optional: needed only with `--token-file`), its 401, and the 403
+/// of a state-changing request from an origin that is not allowed. Added
+/// here so that no route has to repeat them.
+fn describe_access(doc: &mut Document) {
+    doc.components
+        .get_or_insert_with(Default::default)
+        .add_security_scheme(
+            "bearer",
+            SecurityScheme::Http(
+                HttpBuilder::new()
+                    .scheme(HttpAuthScheme::Bearer)
+                    .description(Some(
+                        "Needed when the service runs with --token-file. A WebSocket may offer the \
+                         subprotocol bearer.TOKEN (beside glovetrack) instead.",
+                    ))
+                    .build(),
+            ),
+        );
+    let security = vec![
+        SecurityRequirement::default(),
+        SecurityRequirement::new("bearer", Vec::<String>::new()),
+    ];
+    for (path, item) in doc.paths.paths.iter_mut() {
+        if !path.starts_with("/v1/") {
+            continue;
+        }
+        for (changes_state, operation) in [
+            (false, &mut item.get),
+            (true, &mut item.post),
+            (true, &mut item.delete),
+        ] {
+            let Some(operation) = operation else { continue };
+            operation.security = Some(security.clone());
+            let responses = &mut operation.responses.responses;
+            responses.entry("401".into()).or_insert_with(|| {
+                let challenge = HeaderBuilder::new()
+                    .schema(Some(ObjectBuilder::new().schema_type(Type::String)))
+                    .description(Some("Bearer"))
+                    .build();
+                problem_response("No valid bearer token (only with --token-file)")
+                    .header("WWW-Authenticate", challenge)
+                    .build()
+                    .into()
+            });
+            if changes_state {
+                responses
+                    .entry("403".into())
+                    .or_insert_with(|| problem_response("Origin not allowed").build().into());
+            }
+        }
+    }
+}
+
+fn problem_response(description: &str) -> ResponseBuilder {
+    let content = ContentBuilder::new()
+        .schema(Some(Ref::from_schema_name("Problem")))
+        .build();
+    Response::builder()
+        .description(description)
+        .content(PROBLEM_JSON, content)
 }
 
 /// A descriptor as the service sends it, with round numbers (the derive's

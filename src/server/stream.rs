@@ -24,6 +24,9 @@
 //!   (after in-flight frames are answered), 1002 protocol error, 1007
 //!   invalid UTF-8, 1008 dead peer, 1009 message too big, 4404 session
 //!   deleted.
+//! * A client may offer the subprotocol `glovetrack`, which the server then
+//!   selects. With `--token-file`, a browser (which cannot set headers on a
+//!   WebSocket) offers `bearer.TOKEN` beside it ([`super::access`]).
 //! * `?echo=true` echoes every message back unchanged instead of tracking:
 //!   the same socket handling, for conformance tests and network checks.
 
@@ -42,6 +45,7 @@ use tokio_util::sync::CancellationToken;
 use utoipa::ToSchema;
 
 use super::AppState;
+use super::access::SUBPROTOCOL;
 use super::error::{ApiError, Problem};
 use super::extract::parse_json;
 use super::images::OwnedImage;
@@ -206,7 +210,9 @@ impl Drop for InFlight {
 /// Read chunk of a stream socket (tungstenite's default is 128 KiB; frames are small).
 const READ_BUFFER: usize = 16 * 1024;
 
-/// Applies the stream's size limits to an upgrade. Descriptors are small, so
+/// Applies the stream's size limits and subprotocol to an upgrade: the
+/// server selects [`SUBPROTOCOL`] when the client offers it (never a
+/// `bearer.` entry, which only carries a token). Descriptors are small, so
 /// a tracking stream's write buffer stays at `ws_write_buffer_limit`; echo
 /// mode writes whole messages back and needs room for the largest.
 pub fn configure(ws: WebSocketUpgrade, app: &AppState, echo: bool) -> WebSocketUpgrade {
@@ -216,27 +222,12 @@ pub fn configure(ws: WebSocketUpgrade, app: &AppState, echo: bool) -> WebSocketU
     } else {
         c.ws_write_buffer_limit
     };
-    ws.max_message_size(c.ws_message_limit)
+    ws.protocols([SUBPROTOCOL])
+        .max_message_size(c.ws_message_limit)
         .max_frame_size(c.ws_message_limit)
         .read_buffer_size(READ_BUFFER)
         .write_buffer_size(0)
         .max_write_buffer_size(write_limit.max(1))
-}
-
-/// Whether a browser page from `origin` may open a stream: no `Origin` (not a
-/// browser), the service's own origin, or one on the allow-list.
-pub fn origin_allowed(origin: Option<&str>, host: Option<&str>, allowed: &[String]) -> bool {
-    let Some(origin) = origin else { return true };
-    let same_origin = host.is_some_and(|h| {
-        origin
-            .strip_prefix("http://")
-            .or_else(|| origin.strip_prefix("https://"))
-            == Some(h)
-    });
-    same_origin
-        || allowed
-            .iter()
-            .any(|a| a == "*" || a.eq_ignore_ascii_case(origin))
 }
 
 /// The close code and reason for a failed read.
@@ -560,42 +551,5 @@ pub async fn serve_echo(mut socket: WebSocket, app: AppState) {
             }
             Some(Ok(_)) => {}
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::origin_allowed;
-
-    #[test]
-    fn origins_are_allowed_when_absent_same_origin_or_listed() {
-        let listed = vec!["https://glove.example".to_string()];
-        assert!(
-            origin_allowed(None, Some("h:8080"), &[]),
-            "non-browser clients send no Origin"
-        );
-        assert!(origin_allowed(Some("http://h:8080"), Some("h:8080"), &[]));
-        assert!(origin_allowed(Some("https://h:8080"), Some("h:8080"), &[]));
-        assert!(origin_allowed(
-            Some("https://GLOVE.example"),
-            Some("h"),
-            &listed
-        ));
-        assert!(!origin_allowed(
-            Some("https://evil.example"),
-            Some("h:8080"),
-            &listed
-        ));
-        assert!(!origin_allowed(
-            Some("http://h:8080.evil.example"),
-            Some("h:8080"),
-            &[]
-        ));
-        assert!(!origin_allowed(Some("null"), Some("h"), &listed));
-        assert!(origin_allowed(
-            Some("https://any.example"),
-            Some("h"),
-            &["*".to_string()]
-        ));
     }
 }

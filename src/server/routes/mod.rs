@@ -29,6 +29,7 @@ pub fn router(config: &ServerConfig) -> OpenApiRouter<AppState> {
         .layer(DefaultBodyLimit::max(config.upload_body_limit));
     let operations = OpenApiRouter::new()
         .routes(routes!(health::get_healthz))
+        .routes(routes!(health::get_readyz))
         .routes(routes!(health::get_metrics));
     let page = OpenApiRouter::new()
         .route("/", get(web::get_index))

@@ -10,12 +10,12 @@ use glovetrack_core::{Descriptor, HandGeometry};
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
-use crate::server::AppState;
 use crate::server::error::{ApiError, Problem};
 use crate::server::extract::ApiJson;
 use crate::server::schemas::{DescriptorDoc, SessionSettingsDoc};
 use crate::server::sessions::SessionSettings;
 use crate::server::stream::{self, Hello};
+use crate::server::{AppState, access};
 
 /// The answer to `POST /v1/sessions`.
 #[derive(Serialize, Deserialize, ToSchema)]
@@ -167,21 +167,8 @@ pub async fn stream_session(
     upgrade: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
 ) -> Result<Response, ApiError> {
     let session = app.sessions.get(&id)?;
-    let text = |name| {
-        headers
-            .get(name)
-            .and_then(|v: &header::HeaderValue| v.to_str().ok())
-    };
-    if !stream::origin_allowed(
-        text(header::ORIGIN),
-        text(header::HOST),
-        &app.config.allowed_origins,
-    ) {
-        return Err(ApiError::Forbidden(format!(
-            "origin {:?} may not open a stream; add it to --allowed-origins",
-            text(header::ORIGIN).unwrap_or_default()
-        )));
-    }
+    // Browsers apply no CORS to WebSockets: the origin rule is checked here.
+    access::check_origin(&headers, &app.config.allowed_origins, "open a stream")?;
     let upgrade = match upgrade {
         Ok(u) => u,
         Err(rejection) => return Ok(rejection.into_response()),
