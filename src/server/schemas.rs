@@ -12,6 +12,7 @@ use utoipa::ToSchema;
 #[derive(ToSchema)]
 #[schema(as = Camera, example = json!({"fx": 525.0, "fy": 525.0, "cx": 319.5, "cy": 239.5, "width": 640, "height": 480}))]
 #[allow(dead_code)]
+#[serde(deny_unknown_fields)]
 pub struct CameraDoc {
     /// Focal length along u (> 0).
     #[schema(exclusive_minimum = 0.0)]
@@ -157,6 +158,7 @@ pub enum GloveNameDoc {
 #[derive(ToSchema)]
 #[schema(as = Marker, example = json!({"joint": "index_tip", "x": 280.4, "y": 121.9}))]
 #[allow(dead_code)]
+#[serde(deny_unknown_fields)]
 pub struct MarkerDoc {
     joint: Option<JointNameDoc>,
     finger: Option<FingerNameDoc>,
@@ -219,6 +221,7 @@ pub struct ImageBase64FrameDoc {
     "frames": [{"t": 0.0, "markers": [{"joint": "wrist", "x": 301.2, "y": 388.0}]},
                {"t": 0.033, "markers": [{"joint": "index_tip", "x": 280.4, "y": 121.9}]}]}))]
 #[allow(dead_code)]
+#[serde(deny_unknown_fields)]
 pub struct SequenceDoc {
     camera: CameraDoc,
     #[serde(default)]
@@ -234,6 +237,7 @@ pub struct SequenceDoc {
 #[schema(as = SessionSettings, example = json!({"camera": {"fx": 525.0, "fy": 525.0, "cx": 319.5, "cy": 239.5, "width": 640, "height": 480},
     "hand": {"handedness": "right", "hand_length": 0.185}, "glove": "unique"}))]
 #[allow(dead_code)]
+#[serde(deny_unknown_fields)]
 pub struct SessionSettingsDoc {
     camera: CameraDoc,
     #[serde(default)]
