@@ -8,7 +8,10 @@
 # Installs Debian's chromium when it is missing (apt-get; root or sudo), then
 # the locked playwright-core (npm ci in web/tests; it downloads no browser),
 # and runs web/tests/page.test.mjs: the demo, dropped uploads (markers and
-# images) and the webcam (Chromium's synthetic camera) against `BINARY serve`.
+# images) and the webcam (Chromium's synthetic camera) against `BINARY serve`;
+# and web/tests/client.test.mjs: the client module imported by pages of other
+# origins (tokens, origins, a stream that reconnects over a failing network),
+# the webxr layout joint by joint, and a job's BVH read by three.js's loader.
 # Screenshots land in $SCREENSHOT_DIR (default target/browser-screenshots).
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -271,11 +271,10 @@ export class GlovetrackClient {
     await this.request('DELETE', `/v1/jobs/${encodeURIComponent(id)}`);
   }
 
-  // The subprotocols a stream offers: the token, when there is one, beside
-  // the stream's own. Without a token none: a service that selects no
-  // subprotocol would fail a handshake that offered one.
+  // The subprotocols a stream offers: the stream's own, and the token beside
+  // it when there is one (the service selects `glovetrack`).
   _subprotocols() {
-    return this.token ? [SUBPROTOCOL, TOKEN_SUBPROTOCOL + this.token] : [];
+    return this.token ? [SUBPROTOCOL, TOKEN_SUBPROTOCOL + this.token] : [SUBPROTOCOL];
   }
 }
 
