@@ -95,6 +95,40 @@ for layout in native webxr; do
     status=1
   fi
 done
+# With a token file: the example's --token opens the session and its stream;
+# without it the service refuses (401) and the example says so.
+token="example-$(python3 -c 'import secrets; print(secrets.token_hex(16))')"
+tokens="$(mktemp)"
+echo "$token" >"$tokens"
+guarded_port="$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1]); s.close()')"
+guarded_log="$(mktemp)"
+"$binary" serve --addr "127.0.0.1:$guarded_port" --token-file "$tokens" >"$guarded_log" 2>&1 &
+guarded=$!
+trap 'stop; kill "$guarded" 2>/dev/null || true' EXIT
+for _ in $(seq 100); do
+  python3 -c "import urllib.request, sys; urllib.request.urlopen(sys.argv[1], timeout=1)" "http://127.0.0.1:$guarded_port/healthz" 2>/dev/null && break
+  sleep 0.2
+done
+out="$(mktemp)"
+if "$venv/bin/python" examples/python/stream.py --url "http://127.0.0.1:$guarded_port" --token "$token" --frames 30 >"$out" 2>&1 \
+    && [ "$(grep -c '^frame .* wrist ' "$out")" = 30 ]; then
+  echo "stream.py --token: 30 descriptors"
+else
+  echo "service-checks: stream.py --token failed:" >&2
+  cat "$out" >&2
+  status=1
+fi
+if "$venv/bin/python" examples/python/stream.py --url "http://127.0.0.1:$guarded_port" --frames 3 >"$out" 2>&1 \
+    || ! grep -q '401' "$out"; then
+  echo "service-checks: stream.py without the token should fail with 401:" >&2
+  cat "$out" >&2
+  status=1
+else
+  echo "stream.py without the token: $(tail -n 1 "$out")"
+fi
+kill "$guarded" 2>/dev/null || true
+wait "$guarded" 2>/dev/null || true
+cat "$guarded_log" >>"$log"
 
 if grep -qi "panicked" "$log"; then
   echo "service-checks: the server panicked:" >&2
