@@ -11,7 +11,8 @@
 # images) and the webcam (Chromium's synthetic camera) against `BINARY serve`;
 # and web/tests/client.test.mjs: the client module imported by pages of other
 # origins (tokens, origins, a stream that reconnects over a failing network),
-# the webxr layout joint by joint, and a job's BVH read by three.js's loader.
+# the webxr layout joint by joint, and a job's BVH read by three.js's loader;
+# and web/tests/typings.test.mjs: the module's typings against TypeScript.
 # Screenshots land in $SCREENSHOT_DIR (default target/browser-screenshots).
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -247,6 +247,8 @@ export class GlovetrackClient {
 export class Session {
   readonly client: GlovetrackClient;
   readonly id: string;
+  /** `/v1/sessions/{id}`. */
+  readonly path: string;
   /** The session's settings, last descriptor and hand as tracked (`GET /v1/sessions/{id}`). */
   info(): Promise<object>;
   /** Fits one frame over REST (`POST /v1/sessions/{id}/frames?layout=`) and resolves to its descriptor. */
@@ -295,7 +297,7 @@ export interface StreamOptions {
   layout?: FrameLayout;
   /** Each frame's descriptor, in order. */
   onDescriptor?: (descriptor: DescriptorMessage, info: FrameInfo) => void;
-  /** A frame the service refused (the stream goes on; `error.seq` says which), or the failure that closed the stream. */
+  /** A frame the service refused (the stream goes on; `error.seq` says which), or the failure that closed an open stream (a first connection's failure rejects `ready` instead). */
   onError?: (error: GlovetrackError, info: FrameInfo) => void;
   /** Connection changes and frames dropped while disconnected. */
   onStatus?: (status: StreamStatus) => void;

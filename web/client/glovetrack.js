@@ -123,7 +123,8 @@ export class GlovetrackClient {
     this.baseUrl = String(baseUrl).replace(/\/+$/, '');
     this.token = token || undefined;
     // Bound: a browser's fetch refuses to be called on another object.
-    this._fetch = fetchImpl || globalThis.fetch.bind(globalThis);
+    this._fetch = fetchImpl || (globalThis.fetch && globalThis.fetch.bind(globalThis));
+    if (!this._fetch) throw new TypeError('GlovetrackClient needs fetch: this runtime has none, pass one');
     this._WebSocket = WebSocketImpl || globalThis.WebSocket;
   }
 
@@ -428,7 +429,8 @@ export class Stream {
     if (message.type === 'descriptor') {
       if (this._on.descriptor) this._on.descriptor(message, info);
     } else if (this._on.error) {
-      this._on.error(new GlovetrackError({ ...message, problem: message }), info);
+      // `type` of a stream message is the message's kind, not a problem type.
+      this._on.error(new GlovetrackError({ ...message, type: undefined, problem: message }), info);
     }
   }
 
