@@ -519,7 +519,7 @@ import { GlovetrackClient } from '/client/glovetrack.js';
       onDescriptor: (d, info) => onLiveDescriptor(d, info.context || null, info.roundTripMs),
       onError: (error) => { if (opened) showMessage(error.seq !== undefined ? `Frame ${error.seq}: ${error.detail}` : error.message); },
       onStatus: (status) => {
-        if (!opened || source !== run.owner) return;
+        if (!opened || source !== link.owner || status.change !== 'state') return;
         if (status.state === 'reconnecting') {
           setStatus('reconnecting');
           showMessage(`The stream closed (${status.code}${status.reason ? `: ${status.reason}` : ''}); reconnecting…`, 'info');
@@ -531,7 +531,7 @@ import { GlovetrackClient } from '/client/glovetrack.js';
         }
       },
     });
-    const run = {
+    const link = {
       owner: source,
       stream,
       close() {
@@ -542,11 +542,11 @@ import { GlovetrackClient } from '/client/glovetrack.js';
     try {
       await stream.ready;
     } catch (error) {
-      run.close();
+      link.close();
       throw error;
     }
     opened = true;
-    return run;
+    return link;
   }
 
   // A descriptor from a live stream, with the frame it answers.
@@ -613,12 +613,12 @@ import { GlovetrackClient } from '/client/glovetrack.js';
     return start(ui.demo, async () => {
       const sequence = await client.demoSequence();
       const frames = sequence.frames;
-      const run = { stop: () => { clearTimeout(run.timer); if (run.live) run.live.close(); } };
+      const run = { stop: () => { clearTimeout(run.timer); if (run.link) run.link.close(); } };
       source = run;
-      const live = await openLive({ camera: sequence.camera, hand: sequence.hand, glove: sequence.glove });
-      if (source !== run) { live.close(); return; }
-      run.live = live;
-      const { stream } = live;
+      const link = await openLive({ camera: sequence.camera, hand: sequence.hand, glove: sequence.glove });
+      if (source !== run) { link.close(); return; }
+      run.link = link;
+      const { stream } = link;
       resetViews(sequence.camera);
       const first = frames[0].t;
       const interval = frames.length > 1 ? (frames[frames.length - 1].t - first) / (frames.length - 1) : 1 / 30;
@@ -694,15 +694,15 @@ import { GlovetrackClient } from '/client/glovetrack.js';
         stop: () => {
           clearInterval(run.timer);
           for (const track of media.getTracks()) track.stop();
-          if (run.live) run.live.close();
+          if (run.link) run.link.close();
         },
       };
       source = run;
       await video.play();
-      const live = await openLive({ camera, hand: { handedness }, glove });
-      if (source !== run) { live.close(); return; }
-      run.live = live;
-      const { stream } = live;
+      const link = await openLive({ camera, hand: { handedness }, glove });
+      if (source !== run) { link.close(); return; }
+      run.link = link;
+      const { stream } = link;
       resetViews(camera);
       const canvas = document.createElement('canvas');
       canvas.width = camera.width;

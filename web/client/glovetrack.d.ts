@@ -272,6 +272,8 @@ export interface FrameInfo {
 
 /** A change of a stream's state, or a frame the client dropped. */
 export interface StreamStatus {
+  /** `state`: the stream entered `state`; `dropped`: a frame was sent while no connection was open (held, and `dropped` counts the ones it replaced). */
+  change: 'state' | 'dropped';
   /** `connecting` (the first connection), `open`, `reconnecting` (waiting `delayMs` before attempt `attempt`), `closed`. */
   state: 'connecting' | 'open' | 'reconnecting' | 'closed';
   /** Reconnect attempts since the stream was last open. */

@@ -496,9 +496,13 @@ export class Stream {
     }
   }
 
-  _status(extra) {
+  // `change`: `state` for a new state, `dropped` for a frame dropped (or
+  // held) while no connection is open.
+  _status(extra, change = 'state') {
     if (!this._on.status) return;
-    this._on.status({ state: this.state, attempt: this._attempt, dropped: this.dropped, unanswered: this.unanswered, hello: this.hello, ...extra });
+    this._on.status({
+      change, state: this.state, attempt: this._attempt, dropped: this.dropped, unanswered: this.unanswered, hello: this.hello, ...extra,
+    });
   }
 
   // Sends now, or holds the newest frame for the next connection.
@@ -507,7 +511,7 @@ export class Stream {
     if (this.state !== 'open') {
       if (this._held) this.dropped += 1;
       this._held = { payload, context };
-      this._status({});
+      this._status({}, 'dropped');
       return null;
     }
     const seq = this._nextSeq++;

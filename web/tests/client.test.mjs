@@ -166,7 +166,7 @@ test('a page of an allowed origin streams 30 frames with the token and gets 30 w
       layout: 'webxr',
       onDescriptor: (d, info) => { descriptors.push({ ...d, context: info.context, roundTripMs: info.roundTripMs }); answered(); },
       onError: (e) => { errors.push(e.message); answered(); },
-      onStatus: (s) => states.push(s.state),
+      onStatus: (s) => states.push(`${s.change}:${s.state}`),
     });
     const hello = await stream.ready;
     // One frame at a time: the service drops the oldest waiting frames of a
@@ -195,7 +195,7 @@ test('a page of an allowed origin streams 30 frames with the token and gets 30 w
     assert.ok(Number.isFinite(d.roundTripMs) && d.roundTripMs >= 0);
   });
   assert.equal(result.descriptors[29].status, 'tracking');
-  assert.deepEqual(result.states, ['open', 'closed']);
+  assert.deepEqual(result.states, ['state:open', 'state:closed']);
   assert.deepEqual(problems, []);
   await page.close();
 });
@@ -272,7 +272,7 @@ test('a stream whose connection breaks reconnects with backoff and resumes; a de
       onDescriptor: (d, info) => log.descriptors.push({ frame: d.frame, seq: d.seq, context: info.context }),
       onError: (e) => log.errors.push({ status: e.status, message: e.message }),
       onStatus: (s) => log.statuses.push({
-        state: s.state, attempt: s.attempt, delayMs: s.delayMs, code: s.code, resumed: s.resumed,
+        change: s.change, state: s.state, attempt: s.attempt, delayMs: s.delayMs, code: s.code, resumed: s.resumed,
         dropped: s.dropped, frames: s.hello && s.hello.frames, error: s.error && s.error.status,
       }),
     });
@@ -299,6 +299,8 @@ test('a stream whose connection breaks reconnects with backoff and resumes; a de
   await page.evaluate(() => { for (let i = 0; i < 5; i++) sendHeld(); });
   const waiting = await page.evaluate(() => ({ state: stream.state, dropped: stream.dropped }));
   assert.deepEqual(waiting, { state: 'reconnecting', dropped: 4 });
+  const reports = await page.evaluate(() => log.statuses.filter((s) => s.change === 'dropped').map((s) => s.dropped));
+  assert.deepEqual(reports, [0, 1, 2, 3, 4], 'each frame sent while disconnected is reported');
   await page.waitForFunction(() => log.statuses.filter((s) => s.delayMs !== undefined).length >= 5, null, { timeout: 10_000 });
   const connectionsBefore = relay.connections;
   relay.refuse = false;
@@ -308,7 +310,8 @@ test('a stream whose connection breaks reconnects with backoff and resumes; a de
   const log = await page.evaluate(() => window.log);
   assert.deepEqual(log.errors, []);
   const waits = log.statuses.filter((s) => s.delayMs !== undefined);
-  assert.ok(waits.every((s) => s.state === 'reconnecting'));
+  assert.ok(waits.every((s) => s.state === 'reconnecting' && s.change === 'state'));
+  assert.equal(waits.length, log.statuses.filter((s) => s.change === 'state' && s.state === 'reconnecting').length);
   assert.equal(waits[0].code, 1006, 'a broken connection, not a close');
   const delays = waits.map((s) => s.delayMs);
   assert.deepEqual(delays.slice(0, 5), [100, 200, 400, 800, 800], 'the waits double up to the cap');

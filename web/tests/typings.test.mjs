@@ -41,7 +41,7 @@ test('code using the module as documented type-checks, and wrong uses do not', (
         layout: 'webxr',
         onDescriptor: (hand, { context, roundTripMs }) => console.log(hand.seq, hand.dropped, context, roundTripMs),
         onError: (error) => console.warn(error.status, error.title, error.detail, error.seq),
-        onStatus: (status) => console.log(status.state, status.attempt, status.dropped, status.hello?.frames),
+        onStatus: (status) => console.log(status.change, status.state, status.attempt, status.dropped, status.hello?.frames),
         reconnect: { initialDelayMs: 100, maxDelayMs: 2000 },
       });
       const hello = await stream.ready;
