@@ -26,6 +26,8 @@ services:
       # GLOVETRACK_TOKEN_FILE: "/run/secrets/glovetrack_tokens"
     # secrets: [glovetrack_tokens]
     read_only: true
+    # Job results are files: a writable temporary folder.
+    tmpfs: [/tmp]
     cap_drop: [ALL]
     security_opt: ["no-new-privileges:true"]
     stop_signal: SIGTERM

@@ -2319,3 +2319,50 @@ async fn mediapipe_landmarks_are_tracked_like_the_markers_they_stand_for() {
     .await;
     app.shutdown().await;
 }
+
+#[tokio::test]
+async fn a_job_past_its_limits_is_refused_or_failed_and_its_file_goes_with_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let folder = dir.path().to_path_buf();
+    let app = spawn_app_with(move |c| {
+        c.max_job_frames = 20;
+        c.max_job_result_bytes = 50_000;
+        c.job_dir = Some(folder);
+    })
+    .await;
+    let upload = |frames: usize| {
+        let frames: Vec<Value> = (0..frames).map(|i| frame(i as f64 / 30.0)).collect();
+        let body = json!({"camera": Camera::vga(), "frames": frames}).to_string();
+        let request = app
+            .http
+            .post(app.url("/v1/sequences?causal=true"))
+            .header("content-type", "application/json")
+            .body(body);
+        async move { request.send().await.unwrap() }
+    };
+    assert_problem(upload(21).await, 413, "at most 20 frames").await;
+    // Three frames fit the result limit, twenty do not.
+    let small = upload(3).await.json::<Value>().await.unwrap()["job"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    assert_eq!(wait_for_job(&app, &small).await["state"], "done");
+    let files = || std::fs::read_dir(dir.path()).unwrap().count();
+    assert_eq!(files(), 1, "the job's descriptors are in its own file");
+    let big = upload(20).await.json::<Value>().await.unwrap()["job"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let status = wait_for_job(&app, &big).await;
+    assert_eq!(status["state"], "failed");
+    assert!(
+        status["error"].as_str().unwrap().contains("result limit"),
+        "{status}"
+    );
+    for job in [&small, &big] {
+        let url = app.url(&format!("/v1/jobs/{job}"));
+        assert_eq!(app.http.delete(url).send().await.unwrap().status(), 204);
+    }
+    assert_eq!(files(), 0, "a deleted job's file is removed");
+    app.shutdown().await;
+}

@@ -77,30 +77,6 @@ impl Layout {
     }
 }
 
-/// A recording's descriptors in `layout`: JSON Lines (one descriptor a
-/// line), or one BVH or CSV document. `camera` and `hand` are the
-/// recording's (the hand as the tracker ended with it).
-pub fn write_recording(
-    descriptors: &[Descriptor],
-    layout: Layout,
-    camera: &Camera,
-    hand: &HandGeometry,
-) -> Vec<u8> {
-    match layout {
-        Layout::Bvh => write_bvh(hand, descriptors).into(),
-        Layout::Csv => write_csv(descriptors).into(),
-        _ => {
-            let mut out = Vec::new();
-            for d in descriptors {
-                // Our own types always serialise.
-                let _ = serde_json::to_writer(&mut out, &shape(d, layout, camera));
-                out.push(b'\n');
-            }
-            out
-        }
-    }
-}
-
 /// Where a WebXR or OpenXR finger metacarpal joint (the base of the
 /// metacarpal bone, which our model does not have) lies between the wrist
 /// and the finger's MCP: the carpometacarpal joints sit about this far along.
@@ -533,6 +509,135 @@ fn parent(j: usize) -> usize {
     if (j - 1) % 4 == 0 { 0 } else { j - 1 }
 }
 
+/// Writes a recording frame by frame in one layout, so a long one never
+/// has to be held whole: [`RecordingWriter::header`] first, then
+/// [`RecordingWriter::frame`] per descriptor.
+pub struct RecordingWriter {
+    layout: Layout,
+    camera: Camera,
+    /// BVH: the flat hand's points and frames, the rest pose.
+    rest: Option<(Kinematics, [Rotation3<f64>; NUM_JOINTS])>,
+    frames: usize,
+    frame_time: f64,
+}
+
+impl RecordingWriter {
+    /// A writer for `frames` descriptors at timestamps `times` (for the BVH
+    /// frame time) of a recording by `camera` of `hand` (as the tracker
+    /// ended with it).
+    pub fn new(
+        layout: Layout,
+        camera: &Camera,
+        hand: &HandGeometry,
+        times: &[f64],
+    ) -> RecordingWriter {
+        let rest = (layout == Layout::Bvh).then(|| {
+            let mut rest = Kinematics::default();
+            let flat = Pose::new(
+                Vector3::zeros(),
+                UnitQuaternion::identity(),
+                [0.0; crate::model::NUM_ANGLES],
+            );
+            rest.update(hand, &flat);
+            let frames = rest.joint_rotations();
+            (rest, frames)
+        });
+        RecordingWriter {
+            layout,
+            camera: camera.clone(),
+            rest,
+            frames: times.len(),
+            frame_time: frame_time(times),
+        }
+    }
+
+    /// What comes before the first frame: the BVH hierarchy and motion
+    /// header, the CSV header row; nothing for JSON Lines.
+    pub fn header(&self) -> String {
+        match (&self.rest, self.layout) {
+            (Some((rest, _)), _) => self.bvh_header(rest),
+            (None, Layout::Csv) => csv_header() + "\n",
+            _ => String::new(),
+        }
+    }
+
+    /// Appends one frame to `out`.
+    pub fn frame(&self, d: &Descriptor, out: &mut String) {
+        match (&self.rest, self.layout) {
+            (Some((_, rest_frames)), _) => bvh_frame(rest_frames, d, out),
+            (None, Layout::Csv) => csv_row(d, out),
+            _ => {
+                // Our own types always serialise.
+                let line = serde_json::to_string(&shape(d, self.layout, &self.camera));
+                out.push_str(&line.unwrap_or_default());
+                out.push('\n');
+            }
+        }
+    }
+
+    fn bvh_header(&self, rest: &Kinematics) -> String {
+        let offset = |j: usize, from: usize| {
+            let o = rest.points[j] - rest.points[from];
+            format!("{:.6} {:.6} {:.6}", o.x, o.y, o.z)
+        };
+        let mut out =
+            String::from("HIERARCHY\nROOT wrist\n{\n  OFFSET 0.000000 0.000000 0.000000\n");
+        out.push_str("  CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation\n");
+        for f in Finger::ALL {
+            let chain = f.joints().map(Joint::index);
+            let mut depth = 1;
+            for &j in &chain[..3] {
+                let pad = "  ".repeat(depth);
+                let _ = writeln!(out, "{pad}JOINT {}", Joint::ALL[j].name());
+                let _ = writeln!(out, "{pad}{{");
+                let _ = writeln!(out, "{pad}  OFFSET {}", offset(j, parent(j)));
+                let _ = writeln!(out, "{pad}  CHANNELS 3 Zrotation Yrotation Xrotation");
+                depth += 1;
+            }
+            let pad = "  ".repeat(depth);
+            let _ = writeln!(out, "{pad}End Site");
+            let _ = writeln!(out, "{pad}{{");
+            let _ = writeln!(out, "{pad}  OFFSET {}", offset(chain[3], chain[2]));
+            let _ = writeln!(out, "{pad}}}");
+            for d in (1..depth).rev() {
+                let _ = writeln!(out, "{}}}", "  ".repeat(d));
+            }
+        }
+        out.push_str("}\nMOTION\n");
+        let _ = writeln!(out, "Frames: {}", self.frames);
+        let _ = writeln!(out, "Frame Time: {:.6}", self.frame_time);
+        out
+    }
+}
+
+/// One BVH motion line: the wrist's position and each joint's rotation
+/// from the flat hand relative to its parent, XR frame.
+fn bvh_frame(rest_frames: &[Rotation3<f64>; NUM_JOINTS], d: &Descriptor, out: &mut String) {
+    let now = rotations(d);
+    let turned: [Rotation3<f64>; NUM_JOINTS] = std::array::from_fn(|j| {
+        Rotation3::from_matrix_unchecked(XR * now[j].matrix() * rest_frames[j].matrix().transpose())
+    });
+    let p = XR * Vector3::from(d.joints[0]);
+    let _ = write!(out, "{:.6} {:.6} {:.6}", p.x, p.y, p.z);
+    let mut put = |r: &Rotation3<f64>| {
+        let (x, y, z) = r.euler_angles();
+        let _ = write!(
+            out,
+            " {:.4} {:.4} {:.4}",
+            z.to_degrees(),
+            y.to_degrees(),
+            x.to_degrees()
+        );
+    };
+    put(&turned[0]);
+    for f in Finger::ALL {
+        for j in f.joints().map(Joint::index).into_iter().take(3) {
+            put(&(turned[parent(j)].inverse() * turned[j]));
+        }
+    }
+    out.push('\n');
+}
+
 /// A recording as BVH: one hierarchy rooted at the wrist with a JOINT per
 /// model joint and End Sites at the tips, offsets in metres from `hand`
 /// held flat, and per frame the wrist's position and every joint's
@@ -540,84 +645,47 @@ fn parent(j: usize) -> usize {
 /// Yrotation Xrotation` (R = Rz·Ry·Rx, degrees); the frame time is the
 /// median step of the timestamps.
 pub fn write_bvh(hand: &HandGeometry, descriptors: &[Descriptor]) -> String {
-    let mut rest = Kinematics::default();
-    rest.update(
-        hand,
-        &Pose::new(
-            Vector3::zeros(),
-            UnitQuaternion::identity(),
-            [0.0; crate::model::NUM_ANGLES],
-        ),
-    );
-    let rest_frames = rest.joint_rotations();
-    let offset = |j: usize, from: usize| {
-        let o = rest.points[j] - rest.points[from];
-        format!("{:.6} {:.6} {:.6}", o.x, o.y, o.z)
-    };
-    let mut out = String::from("HIERARCHY\nROOT wrist\n{\n  OFFSET 0.000000 0.000000 0.000000\n");
-    out.push_str("  CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation\n");
-    for f in Finger::ALL {
-        let chain = f.joints().map(Joint::index);
-        let mut depth = 1;
-        for &j in &chain[..3] {
-            let pad = "  ".repeat(depth);
-            let _ = writeln!(out, "{pad}JOINT {}", Joint::ALL[j].name());
-            let _ = writeln!(out, "{pad}{{");
-            let _ = writeln!(out, "{pad}  OFFSET {}", offset(j, parent(j)));
-            let _ = writeln!(out, "{pad}  CHANNELS 3 Zrotation Yrotation Xrotation");
-            depth += 1;
-        }
-        let pad = "  ".repeat(depth);
-        let _ = writeln!(out, "{pad}End Site");
-        let _ = writeln!(out, "{pad}{{");
-        let _ = writeln!(out, "{pad}  OFFSET {}", offset(chain[3], chain[2]));
-        let _ = writeln!(out, "{pad}}}");
-        for d in (1..depth).rev() {
-            let _ = writeln!(out, "{}}}", "  ".repeat(d));
-        }
-    }
-    out.push_str("}\nMOTION\n");
-    let _ = writeln!(out, "Frames: {}", descriptors.len());
-    let _ = writeln!(out, "Frame Time: {:.6}", frame_time(descriptors));
+    write_with(Layout::Bvh, &Camera::vga(), hand, descriptors)
+}
+
+/// A recording as CSV: [`csv_header`], then one row per descriptor.
+pub fn write_csv(descriptors: &[Descriptor]) -> String {
+    let hand = HandGeometry::default();
+    write_with(Layout::Csv, &Camera::vga(), &hand, descriptors)
+}
+
+/// A recording's descriptors in `layout`: JSON Lines (one descriptor a
+/// line), or one BVH or CSV document. `camera` and `hand` are the
+/// recording's (the hand as the tracker ended with it).
+pub fn write_recording(
+    descriptors: &[Descriptor],
+    layout: Layout,
+    camera: &Camera,
+    hand: &HandGeometry,
+) -> Vec<u8> {
+    write_with(layout, camera, hand, descriptors).into_bytes()
+}
+
+fn write_with(
+    layout: Layout,
+    camera: &Camera,
+    hand: &HandGeometry,
+    descriptors: &[Descriptor],
+) -> String {
+    let times: Vec<f64> = descriptors.iter().map(|d| d.t).collect();
+    let writer = RecordingWriter::new(layout, camera, hand, &times);
+    let mut out = writer.header();
     for d in descriptors {
-        // Each joint's turn from the flat hand, XR frame.
-        let turned: [Rotation3<f64>; NUM_JOINTS] = {
-            let now = rotations(d);
-            std::array::from_fn(|j| {
-                Rotation3::from_matrix_unchecked(
-                    XR * now[j].matrix() * rest_frames[j].matrix().transpose(),
-                )
-            })
-        };
-        let p = XR * Vector3::from(d.joints[0]);
-        let _ = write!(out, "{:.6} {:.6} {:.6}", p.x, p.y, p.z);
-        let mut put = |r: &Rotation3<f64>| {
-            let (x, y, z) = r.euler_angles();
-            let _ = write!(
-                out,
-                " {:.4} {:.4} {:.4}",
-                z.to_degrees(),
-                y.to_degrees(),
-                x.to_degrees()
-            );
-        };
-        put(&turned[0]);
-        for f in Finger::ALL {
-            for j in f.joints().map(Joint::index).into_iter().take(3) {
-                put(&(turned[parent(j)].inverse() * turned[j]));
-            }
-        }
-        out.push('\n');
+        writer.frame(d, &mut out);
     }
     out
 }
 
-/// The median step between the descriptors' timestamps (1/30 s for fewer
-/// than two frames).
-fn frame_time(descriptors: &[Descriptor]) -> f64 {
-    let mut steps: Vec<f64> = descriptors
+/// The median step between timestamps (1/30 s for fewer than two).
+fn frame_time(times: &[f64]) -> f64 {
+    let mut steps: Vec<f64> = times
         .windows(2)
-        .map(|w| w[1].t - w[0].t)
+        .map(|w| w[1] - w[0])
         .filter(|s| *s > 0.0)
         .collect();
     if steps.is_empty() {
@@ -651,33 +719,28 @@ pub fn csv_header() -> String {
     columns.join(",")
 }
 
-/// A recording as CSV: [`csv_header`], then one row per descriptor.
-pub fn write_csv(descriptors: &[Descriptor]) -> String {
-    let mut out = csv_header();
-    out.push('\n');
-    for d in descriptors {
-        let _ = write!(
-            out,
-            "{},{},{},{}",
-            d.frame,
-            d.t,
-            d.status.name(),
-            d.handedness.name()
-        );
-        let numbers = d
-            .joints
-            .iter()
-            .flatten()
-            .chain(&d.params.position)
-            .chain(&d.params.orientation)
-            .chain(&d.params.angles)
-            .chain(std::iter::once(&d.quality.rms_px));
-        for x in numbers {
-            let _ = write!(out, ",{x}");
-        }
-        out.push('\n');
+/// One CSV row.
+fn csv_row(d: &Descriptor, out: &mut String) {
+    let _ = write!(
+        out,
+        "{},{},{},{}",
+        d.frame,
+        d.t,
+        d.status.name(),
+        d.handedness.name()
+    );
+    let numbers = d
+        .joints
+        .iter()
+        .flatten()
+        .chain(&d.params.position)
+        .chain(&d.params.orientation)
+        .chain(&d.params.angles)
+        .chain(std::iter::once(&d.quality.rms_px));
+    for x in numbers {
+        let _ = write!(out, ",{x}");
     }
-    out
+    out.push('\n');
 }
 
 #[cfg(test)]

@@ -58,6 +58,17 @@ pub struct ServerConfig {
     /// How long a finished job and its descriptors are kept.
     #[arg(long, env = "GLOVETRACK_JOB_RETENTION_SECS", default_value_t = 600)]
     pub job_retention_secs: u64,
+    /// Most frames in one job's sequence (an hour at 30 Hz); more is 413.
+    #[arg(long, env = "GLOVETRACK_MAX_JOB_FRAMES", default_value_t = 108_000)]
+    pub max_job_frames: usize,
+    /// Most bytes of one job's descriptors; a job that passes it fails.
+    /// Native descriptors are about 9 KiB a frame.
+    #[arg(long, env = "GLOVETRACK_MAX_JOB_RESULT_BYTES", default_value_t = 1 << 30)]
+    pub max_job_result_bytes: u64,
+    /// Folder of the jobs' result files (default: the system's temporary
+    /// folder). Results are streamed from there, never held in memory.
+    #[arg(long, env = "GLOVETRACK_JOB_DIR")]
+    pub job_dir: Option<std::path::PathBuf>,
     /// Origins whose pages may use the service, comma-separated (`*` for
     /// any): CORS for REST, and who may open a WebSocket. A preflight or a
     /// POST, PUT, PATCH or DELETE from another origin is refused (403). A
@@ -143,6 +154,16 @@ impl ServerConfig {
                 .map(|n| n.get())
                 .unwrap_or(1),
             n => n,
+        }
+    }
+
+    /// What one job may take.
+    pub fn job_limits(&self) -> crate::server::jobs::JobLimits {
+        crate::server::jobs::JobLimits {
+            max_jobs: self.max_jobs,
+            max_frames: self.max_job_frames,
+            max_result_bytes: self.max_job_result_bytes,
+            dir: self.job_dir.clone().unwrap_or_else(std::env::temp_dir),
         }
     }
 

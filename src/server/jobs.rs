@@ -1,13 +1,19 @@
 //! Sequence jobs: a whole uploaded sequence fitted on the worker pool in
 //! steps of a few frames, so jobs and live sessions share the workers fairly.
-//! Finished jobs are kept for the configured retention time.
+//! Finished jobs are kept for the configured retention time. A job's
+//! descriptors go to a file of its own as they are fitted, so a long
+//! recording never sits in memory; downloads stream from that file.
 
 use std::collections::HashMap;
+use std::fs::File;
+use std::io::{BufRead, BufReader, BufWriter, Write};
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
-use glovetrack_core::layout::{Layout, write_recording};
+use axum::body::Body;
+use glovetrack_core::layout::{Layout, RecordingWriter};
 use glovetrack_core::track::{
     PassFrame, Smoothing, combine_passes, reversed_time, steady_recording,
 };
@@ -63,6 +69,10 @@ pub struct Job {
     pub id: String,
     /// The sequence's camera, for the layouts that need it.
     camera: Camera,
+    /// The frames' timestamps (a BVH download's frame time).
+    times: Vec<f64>,
+    /// Where the descriptors are written, one JSON document a line.
+    path: PathBuf,
     frames: usize,
     /// Frame fits the job needs: one per frame, two when smoothed.
     work: usize,
@@ -74,8 +84,11 @@ struct Progress {
     state: JobState,
     /// Frame fits done, of [`Job::work`].
     done: usize,
-    /// Descriptors so far, one JSON document per line.
-    lines: Vec<u8>,
+    /// The open result file while the job runs.
+    results: Option<BufWriter<File>>,
+    /// Bytes written to it, and the most it may take.
+    result_bytes: u64,
+    max_result_bytes: u64,
     /// The hand as the tracker ended with it, once done (for BVH).
     hand: Option<HandGeometry>,
     error: Option<String>,
@@ -104,42 +117,47 @@ impl Job {
     }
 
     /// The descriptors in `layout` once done, with their media type: JSON
-    /// Lines, or for a recording layout one BVH or CSV document; 409 before.
-    pub fn descriptors(&self, layout: Layout) -> Result<(&'static str, Vec<u8>), ApiError> {
+    /// Lines, or for a recording layout one BVH or CSV document, streamed
+    /// from the job's file; 409 before.
+    pub fn download(&self, layout: Layout) -> Result<(&'static str, Body), ApiError> {
         let p = lock(&self.progress);
-        match p.state {
-            JobState::Done if layout == Layout::Native => {
-                Ok((layout.media_type(), p.lines.clone()))
+        let hand = match p.state {
+            JobState::Done => p.hand.clone().ok_or_else(|| {
+                ApiError::Internal(format!("job {} is done without a hand", self.id))
+            })?,
+            JobState::Failed => {
+                return Err(ApiError::Conflict(format!(
+                    "job {} failed: {}",
+                    self.id,
+                    p.error.as_deref().unwrap_or("unknown cause")
+                )));
             }
-            JobState::Done => {
-                let descriptors = p
-                    .lines
-                    .split(|b| *b == b'\n')
-                    .filter(|line| !line.is_empty())
-                    .map(serde_json::from_slice::<Descriptor>)
-                    .collect::<Result<Vec<_>, _>>()
-                    .map_err(|e| ApiError::Internal(e.to_string()))?;
-                let hand = p.hand.clone().ok_or_else(|| {
-                    ApiError::Internal(format!("job {} is done without a hand", self.id))
-                })?;
-                drop(p);
-                let body = write_recording(&descriptors, layout, &self.camera, &hand);
-                Ok((layout.media_type(), body))
+            _ => {
+                return Err(ApiError::Conflict(format!(
+                    "job {} is not done yet; poll GET /v1/jobs/{}",
+                    self.id, self.id
+                )));
             }
-            JobState::Failed => Err(ApiError::Conflict(format!(
-                "job {} failed: {}",
-                self.id,
-                p.error.as_deref().unwrap_or("unknown cause")
-            ))),
-            _ => Err(ApiError::Conflict(format!(
-                "job {} is not done yet; poll GET /v1/jobs/{}",
-                self.id, self.id
-            ))),
+        };
+        drop(p);
+        // An open file stays readable if the job is removed meanwhile.
+        let file = File::open(&self.path)
+            .map_err(|e| ApiError::Internal(format!("job {} results: {e}", self.id)))?;
+        if layout == Layout::Native {
+            let stream = tokio_util::io::ReaderStream::new(tokio::fs::File::from_std(file));
+            return Ok((layout.media_type(), Body::from_stream(stream)));
         }
+        let writer = RecordingWriter::new(layout, &self.camera, &hand, &self.times);
+        Ok((layout.media_type(), convert_streaming(file, writer)))
     }
 
     fn finish(&self, state: JobState, error: Option<String>) {
         let mut p = lock(&self.progress);
+        let flushed = p.results.take().map_or(Ok(()), |mut f| f.flush());
+        let (state, error) = match flushed {
+            Err(e) if state == JobState::Done => (JobState::Failed, Some(e.to_string())),
+            _ => (state, error),
+        };
         p.state = state;
         p.error = error;
         p.finished = Some(Instant::now());
@@ -240,11 +258,65 @@ impl Run {
     }
 }
 
+/// Chunks of a converted download, sent as they fill.
+const DOWNLOAD_CHUNK: usize = 64 * 1024;
+
+/// A job's result file read line by line on a blocking thread and written
+/// in another layout, a few chunks ahead of the reader.
+fn convert_streaming(file: File, writer: RecordingWriter) -> Body {
+    let (tx, rx) = tokio::sync::mpsc::channel::<std::io::Result<String>>(4);
+    tokio::task::spawn_blocking(move || {
+        let mut chunk = writer.header();
+        for line in BufReader::new(file).lines() {
+            let descriptor = line.and_then(|l| {
+                serde_json::from_str::<Descriptor>(&l)
+                    .map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidData, e))
+            });
+            match descriptor {
+                Ok(d) => writer.frame(&d, &mut chunk),
+                Err(e) => {
+                    let _ = tx.blocking_send(Err(e));
+                    return;
+                }
+            }
+            if chunk.len() >= DOWNLOAD_CHUNK {
+                // The reader hung up: stop.
+                if tx.blocking_send(Ok(std::mem::take(&mut chunk))).is_err() {
+                    return;
+                }
+            }
+        }
+        let _ = tx.blocking_send(Ok(chunk));
+    });
+    Body::from_stream(futures_util::stream::unfold(rx, |mut rx| async move {
+        rx.recv().await.map(|chunk| (chunk, rx))
+    }))
+}
+
 fn append_line(job: &Job, descriptor: &Descriptor) -> Result<(), ApiError> {
     let mut line = serde_json::to_vec(descriptor).map_err(|e| ApiError::Internal(e.to_string()))?;
     line.push(b'\n');
-    lock(&job.progress).lines.extend_from_slice(&line);
-    Ok(())
+    let mut p = lock(&job.progress);
+    p.result_bytes += line.len() as u64;
+    if p.result_bytes > p.max_result_bytes {
+        return Err(ApiError::TooLarge(format!(
+            "the descriptors pass the job result limit of {} bytes (--max-job-result-bytes)",
+            p.max_result_bytes
+        )));
+    }
+    let results = p
+        .results
+        .as_mut()
+        .ok_or_else(|| ApiError::Internal(format!("job {} has no open results", job.id)))?;
+    results
+        .write_all(&line)
+        .map_err(|e| ApiError::Internal(format!("job {} results: {e}", job.id)))
+}
+
+impl Drop for Job {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+    }
 }
 
 fn step(job: Arc<Job>, mut run: Run, lane: Arc<Lane>) {
@@ -284,25 +356,62 @@ fn step(job: Arc<Job>, mut run: Run, lane: Arc<Lane>) {
     }
 }
 
-/// All jobs, at most `max` at once.
+/// A new result file, readable by this user only.
+fn create_results(path: &Path) -> Result<BufWriter<File>, ApiError> {
+    let mut options = std::fs::OpenOptions::new();
+    options.write(true).create_new(true);
+    #[cfg(unix)]
+    std::os::unix::fs::OpenOptionsExt::mode(&mut options, 0o600);
+    options
+        .open(path)
+        .map(BufWriter::new)
+        .map_err(|e| ApiError::Unavailable(format!("cannot store a job's results: {e}")))
+}
+
+/// All jobs, at most `max_jobs` at once.
 pub struct JobRegistry {
     jobs: Mutex<HashMap<String, Arc<Job>>>,
-    max: usize,
+    limits: JobLimits,
+}
+
+/// What one job may take.
+#[derive(Clone, Debug)]
+pub struct JobLimits {
+    /// Most jobs kept at once.
+    pub max_jobs: usize,
+    /// Most frames in one job's sequence.
+    pub max_frames: usize,
+    /// Most bytes of one job's descriptors (JSON Lines).
+    pub max_result_bytes: u64,
+    /// Where result files go.
+    pub dir: PathBuf,
 }
 
 impl JobRegistry {
-    pub fn new(max: usize) -> JobRegistry {
+    pub fn new(limits: JobLimits) -> JobRegistry {
         JobRegistry {
             jobs: Mutex::new(HashMap::new()),
-            max,
+            limits,
         }
+    }
+
+    /// Refuses a sequence longer than a job may be (413).
+    pub fn check_frames(&self, frames: usize) -> Result<(), ApiError> {
+        if frames > self.limits.max_frames {
+            return Err(ApiError::TooLarge(format!(
+                "a job may have at most {} frames (--max-job-frames); this one has {frames}",
+                self.limits.max_frames
+            )));
+        }
+        Ok(())
     }
 
     /// Queues a job; at the cap the oldest finished job makes room, and when
     /// none has finished (or the worker queue is full) the answer is 503.
     pub fn start(&self, input: JobInput, pool: &WorkerPool) -> Result<Arc<Job>, ApiError> {
         let mut jobs = lock(&self.jobs);
-        if jobs.len() >= self.max {
+        self.check_frames(input.frames.len())?;
+        if jobs.len() >= self.limits.max_jobs {
             let oldest_finished = jobs
                 .iter()
                 .filter_map(|(id, j)| lock(&j.progress).finished.map(|f| (f, id.clone())))
@@ -315,12 +424,14 @@ impl JobRegistry {
                 None => {
                     return Err(ApiError::Unavailable(format!(
                         "all {} job places hold unfinished jobs; try again shortly",
-                        self.max
+                        self.limits.max_jobs
                     )));
                 }
             }
         }
         let id = uuid::Uuid::new_v4().simple().to_string();
+        let path = self.limits.dir.join(format!("glovetrack-job-{id}.jsonl"));
+        let results = create_results(&path)?;
         let run = Run {
             tracker: input.tracker,
             passes: (input.smoothing == Smoothing::Passes).then(|| Passes {
@@ -335,13 +446,17 @@ impl JobRegistry {
         let job = Arc::new(Job {
             id: id.clone(),
             camera: run.tracker.camera().clone(),
+            times: run.frames.iter().map(|(t, _)| *t).collect(),
+            path,
             frames: run.frames.len(),
             work: run.work(),
             cancelled: AtomicBool::new(false),
             progress: Mutex::new(Progress {
                 state: JobState::Queued,
                 done: 0,
-                lines: Vec::new(),
+                results: Some(results),
+                result_bytes: 0,
+                max_result_bytes: self.limits.max_result_bytes,
                 hand: None,
                 error: None,
                 finished: None,

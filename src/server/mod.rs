@@ -88,7 +88,7 @@ impl App {
                 config.session_queue_depth,
                 config.session_tracker(),
             ),
-            jobs: JobRegistry::new(config.max_jobs),
+            jobs: JobRegistry::new(config.job_limits()),
             pool,
             metrics: telemetry::metrics_handle(),
             shutdown: CancellationToken::new(),

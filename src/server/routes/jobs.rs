@@ -66,7 +66,7 @@ impl SequenceOptions {
         (status = 202, description = "Accepted: poll the job", body = JobCreated),
         (status = 400, description = "Malformed JSON or form", body = Problem, content_type = "application/problem+json"),
         (status = 408, description = "The body arrived too slowly", body = Problem, content_type = "application/problem+json"),
-        (status = 413, description = "Upload too large", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "Upload too large, or more frames than a job may have", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Unsupported media type (image frames need the marker detector)", body = Problem,
             content_type = "application/problem+json"),
         (status = 422, description = "Invalid values", body = Problem, content_type = "application/problem+json"),
@@ -90,6 +90,7 @@ pub async fn create_sequence_job(
             "a sequence is application/json or multipart/form-data, not {media:?}"
         )));
     };
+    app.jobs.check_frames(sequence.frames.len())?;
     let input = job_input(sequence, &parts, &app, options.smoothing()?)?;
     let job = app.jobs.start(input, &app.pool)?;
     let location = format!("/v1/jobs/{}", job.id);
@@ -254,9 +255,6 @@ pub async fn get_job_descriptors(
     Query(options): Query<DownloadOptions>,
 ) -> Result<impl IntoResponse, ApiError> {
     let job = app.jobs.get(&id)?;
-    let layout = options.layout.unwrap_or_default();
-    let (media_type, body) = tokio::task::spawn_blocking(move || job.descriptors(layout))
-        .await
-        .map_err(|e| ApiError::Internal(e.to_string()))??;
+    let (media_type, body) = job.download(options.layout.unwrap_or_default())?;
     Ok(([(header::CONTENT_TYPE, media_type)], body))
 }
