@@ -2043,8 +2043,10 @@ async fn a_session_learns_a_hand_given_by_length_and_shows_it_for_reuse() {
 
 #[tokio::test]
 async fn loadtest_streams_a_recorded_sequence_from_each_sessions_own_place() {
-    let app = spawn_app().await;
     let dir = tempfile::tempdir().unwrap();
+    let tokens = dir.path().join("tokens");
+    std::fs::write(&tokens, "load-3f9a\n").unwrap();
+    let app = spawn_app_with(|c| c.token_file = Some(tokens)).await;
     let seq = dir.path().join("seq.json");
     let bin = env!("CARGO_BIN_EXE_glovetrack");
     let synth = std::process::Command::new(bin)
@@ -2078,7 +2080,17 @@ async fn loadtest_streams_a_recorded_sequence_from_each_sessions_own_place() {
         "20",
     ];
     let mut with = args.map(String::from).to_vec();
-    with.extend(["--seconds", "1", "--json", "--sequence"].map(String::from));
+    with.extend(
+        [
+            "--seconds",
+            "1",
+            "--json",
+            "--token",
+            "load-3f9a",
+            "--sequence",
+        ]
+        .map(String::from),
+    );
     with.push(seq.to_string_lossy().into_owned());
     let out = loadtest(with).await.unwrap();
     assert!(

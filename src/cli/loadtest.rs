@@ -33,9 +33,26 @@ pub struct LoadtestArgs {
     /// way), looping.
     #[arg(long)]
     pub sequence: Option<std::path::PathBuf>,
+    /// Bearer token, for a service started with `--token-file`.
+    #[arg(long, env = "GLOVETRACK_TOKEN", hide_env_values = true)]
+    pub token: Option<String>,
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
+}
+
+/// Where the sessions go.
+#[derive(Clone, Debug)]
+struct Target {
+    addr: String,
+    token: Option<String>,
+}
+
+impl Target {
+    /// The `Authorization` header line, if a token is set.
+    fn authorization(&self) -> Option<String> {
+        self.token.as_ref().map(|t| format!("Bearer {t}"))
+    }
 }
 
 /// What the sessions stream.
@@ -156,12 +173,17 @@ pub fn synthetic_session_json() -> String {
 /// Creates a session over plain HTTP/1.1. Written by hand because the
 /// service's HTTP client crates are test-only dependencies and one POST
 /// per session is all the tool needs.
-async fn create_session(addr: &str, body: &str) -> Result<String, String> {
+async fn create_session(target: &Target, body: &str) -> Result<String, String> {
+    let addr = &target.addr;
     let mut tcp = tokio::net::TcpStream::connect(addr)
         .await
         .map_err(|e| format!("connect {addr}: {e}"))?;
+    let authorization = target
+        .authorization()
+        .map(|a| format!("Authorization: {a}\r\n"))
+        .unwrap_or_default();
     let request = format!(
-        "POST /v1/sessions HTTP/1.1\r\nHost: {addr}\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
+        "POST /v1/sessions HTTP/1.1\r\nHost: {addr}\r\n{authorization}Content-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
         body.len()
     );
     tcp.write_all(request.as_bytes())
@@ -189,15 +211,26 @@ struct SessionResult {
 }
 
 async fn drive_session(
-    addr: String,
+    target: Target,
     source: std::sync::Arc<Source>,
     offset: usize,
     rate: f64,
     length: Duration,
 ) -> Result<SessionResult, String> {
-    let id = create_session(&addr, &source.settings()).await?;
-    let url = format!("ws://{addr}/v1/sessions/{id}/stream");
-    let (socket, _) = tokio_tungstenite::connect_async(url.as_str())
+    use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+    let id = create_session(&target, &source.settings()).await?;
+    let url = format!("ws://{}/v1/sessions/{id}/stream", target.addr);
+    let mut request = url
+        .as_str()
+        .into_client_request()
+        .map_err(|e| format!("{url}: {e}"))?;
+    if let Some(a) = target.authorization() {
+        let value = a
+            .parse()
+            .map_err(|_| "the token is not a header value".to_string())?;
+        request.headers_mut().insert("authorization", value);
+    }
+    let (socket, _) = tokio_tungstenite::connect_async(request)
         .await
         .map_err(|e| format!("{url}: {e}"))?;
     let (mut tx, mut rx) = socket.split();
@@ -269,8 +302,12 @@ pub fn run(args: LoadtestArgs) -> Result<(), CliError> {
         let tasks: Vec<_> = (0..args.sessions)
             .map(|k| {
                 let offset = source.offset(k, args.sessions);
+                let target = Target {
+                    addr: args.addr.clone(),
+                    token: args.token.clone(),
+                };
                 tokio::spawn(drive_session(
-                    args.addr.clone(),
+                    target,
                     source.clone(),
                     offset,
                     args.rate,
