@@ -2378,3 +2378,79 @@ async fn a_job_past_its_limits_is_refused_or_failed_and_its_file_goes_with_it() 
     assert_eq!(files(), 0, "a deleted job's file is removed");
     app.shutdown().await;
 }
+
+#[tokio::test]
+async fn no_client_takes_more_than_its_share_of_sessions_streams_and_jobs() {
+    let dir = tempfile::tempdir().unwrap();
+    let tokens = dir.path().join("tokens");
+    std::fs::write(&tokens, "alice-7c1\nbob-93e\n").unwrap();
+    let app = spawn_app_with(|c| {
+        c.token_file = Some(tokens);
+        c.max_sessions_per_client = 2;
+        c.max_streams_per_client = 1;
+        c.max_jobs_per_client = 1;
+    })
+    .await;
+    let create = |token: &'static str| {
+        let request = app
+            .http
+            .post(app.url("/v1/sessions"))
+            .bearer_auth(token)
+            .json(&json!({"camera": Camera::vga()}));
+        async move { request.send().await.unwrap() }
+    };
+    let first = create("alice-7c1").await.json::<Value>().await.unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    assert_eq!(create("alice-7c1").await.status(), 201);
+    let r = create("alice-7c1").await;
+    assert_eq!(r.headers()["retry-after"], "1");
+    assert_problem(r, 429, "share of 2 sessions").await;
+    // Another client, from the same address, has its own share.
+    assert_eq!(create("bob-93e").await.status(), 201);
+    // Deleting a session gives its place back.
+    let url = app.url(&format!("/v1/sessions/{first}"));
+    let r = app
+        .http
+        .delete(url)
+        .bearer_auth("alice-7c1")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 204);
+    let second = create("alice-7c1").await.json::<Value>().await.unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    // Streams: one each.
+    let stream = |token: &str| {
+        let url = format!("ws://{}/v1/sessions/{second}/stream", app.addr);
+        let mut request = url.as_str().into_client_request().unwrap();
+        let value = format!("Bearer {token}").parse().unwrap();
+        request.headers_mut().insert("authorization", value);
+        tokio_tungstenite::connect_async(request)
+    };
+    let (mut ws, _) = stream("alice-7c1").await.unwrap();
+    assert_eq!(next_json(&mut ws).await["type"], "hello");
+    match stream("alice-7c1").await {
+        Err(tokio_tungstenite::tungstenite::Error::Http(r)) => assert_eq!(r.status(), 429),
+        other => panic!("expected 429, got {other:?}"),
+    }
+    assert!(stream("bob-93e").await.is_ok());
+    // Jobs: one each.
+    let sequence = json!({"camera": Camera::vga(), "frames": [frame(0.0)]}).to_string();
+    let upload = |token: &'static str| {
+        let request = app
+            .http
+            .post(app.url("/v1/sequences"))
+            .bearer_auth(token)
+            .header("content-type", "application/json")
+            .body(sequence.clone());
+        async move { request.send().await.unwrap() }
+    };
+    assert_eq!(upload("alice-7c1").await.status(), 202);
+    assert_problem(upload("alice-7c1").await, 429, "share of 1 jobs").await;
+    assert_eq!(upload("bob-93e").await.status(), 202);
+    app.shutdown().await;
+}

@@ -23,6 +23,7 @@ use tower_http::cors::{AllowOrigin, CorsLayer};
 
 use super::AppState;
 use super::error::ApiError;
+use super::shares::Client;
 
 /// The WebSocket subprotocol of the stream; selected whenever a client offers it.
 pub const SUBPROTOCOL: &str = "glovetrack";
@@ -142,7 +143,11 @@ pub async fn require_token(State(app): State<AppState>, request: Request, next: 
         return next.run(request).await;
     }
     let offered: Vec<&str> = offered_tokens(request.headers()).collect();
-    if offered.iter().any(|t| tokens.accepts(t)) {
+    if let Some(token) = offered.iter().find(|t| tokens.accepts(t)) {
+        // The token, not the address, is the client of the fair shares.
+        let client = Client::with_token(token);
+        let mut request = request;
+        request.extensions_mut().insert(client);
         return next.run(request).await;
     }
     let detail = if offered.is_empty() {

@@ -52,6 +52,20 @@ pub struct ServerConfig {
     /// Fitting threads; 0 means one per core.
     #[arg(long, env = "GLOVETRACK_WORKERS", default_value_t = 0)]
     pub workers: usize,
+    /// Most live sessions one client may hold (a client is its token, or
+    /// without tokens its address); one more answers 429.
+    #[arg(
+        long,
+        env = "GLOVETRACK_MAX_SESSIONS_PER_CLIENT",
+        default_value_t = 256
+    )]
+    pub max_sessions_per_client: usize,
+    /// Most open streams one client may hold; one more answers 429.
+    #[arg(long, env = "GLOVETRACK_MAX_STREAMS_PER_CLIENT", default_value_t = 256)]
+    pub max_streams_per_client: usize,
+    /// Most jobs one client may hold (queued, running or kept); one more answers 429.
+    #[arg(long, env = "GLOVETRACK_MAX_JOBS_PER_CLIENT", default_value_t = 16)]
+    pub max_jobs_per_client: usize,
     /// Most sequence jobs kept at once (queued, running or finished).
     #[arg(long, env = "GLOVETRACK_MAX_JOBS", default_value_t = 64)]
     pub max_jobs: usize,

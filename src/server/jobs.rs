@@ -23,6 +23,7 @@ use utoipa::ToSchema;
 
 use super::error::ApiError;
 use super::sessions::{FrameSource, fit_frame};
+use super::shares::Share;
 use super::workers::{Lane, Overflow, SubmitError, WorkerPool};
 
 /// Frames fitted per work item before the job yields its worker.
@@ -78,6 +79,8 @@ pub struct Job {
     work: usize,
     cancelled: AtomicBool,
     progress: Mutex<Progress>,
+    /// The uploader's place among its share of jobs, while the job is kept.
+    _share: Share,
 }
 
 struct Progress {
@@ -408,7 +411,12 @@ impl JobRegistry {
 
     /// Queues a job; at the cap the oldest finished job makes room, and when
     /// none has finished (or the worker queue is full) the answer is 503.
-    pub fn start(&self, input: JobInput, pool: &WorkerPool) -> Result<Arc<Job>, ApiError> {
+    pub fn start(
+        &self,
+        input: JobInput,
+        pool: &WorkerPool,
+        share: Share,
+    ) -> Result<Arc<Job>, ApiError> {
         let mut jobs = lock(&self.jobs);
         self.check_frames(input.frames.len())?;
         if jobs.len() >= self.limits.max_jobs {
@@ -451,6 +459,7 @@ impl JobRegistry {
             frames: run.frames.len(),
             work: run.work(),
             cancelled: AtomicBool::new(false),
+            _share: share,
             progress: Mutex::new(Progress {
                 state: JobState::Queued,
                 done: 0,

@@ -37,6 +37,7 @@ pub mod openapi;
 mod routes;
 pub mod schemas;
 pub mod sessions;
+pub mod shares;
 pub mod stream;
 pub mod telemetry;
 pub mod workers;
@@ -46,6 +47,7 @@ pub use configuration::ServerConfig;
 use access::{TokenFileError, Tokens};
 use jobs::JobRegistry;
 use sessions::SessionRegistry;
+use shares::Shares;
 use workers::WorkerPool;
 
 /// Everything the handlers share.
@@ -63,6 +65,15 @@ pub struct App {
     pub tasks: TaskTracker,
     /// One permit per stream that may still open.
     pub stream_slots: Arc<Semaphore>,
+    /// What each client holds of the sessions, streams and jobs.
+    pub shares: ClientShares,
+}
+
+/// Each client's share of the places (see [`shares`]).
+pub struct ClientShares {
+    pub sessions: Arc<Shares>,
+    pub streams: Arc<Shares>,
+    pub jobs: Arc<Shares>,
 }
 
 /// The shared state of the routes.
@@ -94,6 +105,19 @@ impl App {
             shutdown: CancellationToken::new(),
             tasks: TaskTracker::new(),
             stream_slots: Arc::new(Semaphore::new(config.max_streams)),
+            shares: ClientShares {
+                sessions: Shares::new(
+                    "sessions",
+                    "--max-sessions-per-client",
+                    config.max_sessions_per_client,
+                ),
+                streams: Shares::new(
+                    "streams",
+                    "--max-streams-per-client",
+                    config.max_streams_per_client,
+                ),
+                jobs: Shares::new("jobs", "--max-jobs-per-client", config.max_jobs_per_client),
+            },
             config,
         }))
     }
@@ -177,7 +201,7 @@ pub async fn serve(
             _ = &mut shutdown => break,
         };
         let Ok(permit) = permit else { break };
-        let (stream, _peer) = tokio::select! {
+        let (stream, peer) = tokio::select! {
             accepted = listener.accept() => match accepted {
                 Ok(a) => a,
                 Err(e) => {
@@ -191,9 +215,14 @@ pub async fn serve(
         };
         let _ = stream.set_nodelay(true);
         let router = router.clone();
-        let service = hyper::service::service_fn(move |request: axum::http::Request<Incoming>| {
-            router.clone().call(request)
-        });
+        let service =
+            hyper::service::service_fn(move |mut request: axum::http::Request<Incoming>| {
+                // Where the request came from: the client of the fair shares.
+                request
+                    .extensions_mut()
+                    .insert(axum::extract::ConnectInfo(peer));
+                router.clone().call(request)
+            });
         let connection = http
             .serve_connection(TokioIo::new(stream), service)
             .with_upgrades();

@@ -16,6 +16,7 @@ use serde::{Deserialize, Serialize};
 
 use super::error::ApiError;
 use super::images::{self, ImageFrame, OwnedImage};
+use super::shares::Share;
 use super::workers::{Lane, Overflow, SubmitError, WorkerPool};
 
 /// What a session is created from: `{camera, hand?, glove?}`.
@@ -81,6 +82,8 @@ pub struct Session {
     streams: AtomicUsize,
     /// Cancelled when the session is deleted, so its streams close.
     pub removed: tokio_util::sync::CancellationToken,
+    /// The creator's place among its share of sessions, while the session lives.
+    _share: Share,
 }
 
 #[derive(Default)]
@@ -141,6 +144,7 @@ impl Session {
         settings: SessionSettings,
         tracker: TrackerConfig,
         lane: Arc<Lane>,
+        share: Share,
     ) -> Result<Session, ApiError> {
         settings
             .camera
@@ -168,6 +172,7 @@ impl Session {
             touched: Mutex::new(Instant::now()),
             streams: AtomicUsize::new(0),
             removed: tokio_util::sync::CancellationToken::new(),
+            _share: share,
         })
     }
 
@@ -380,6 +385,7 @@ impl SessionRegistry {
         &self,
         settings: SessionSettings,
         pool: &WorkerPool,
+        share: Share,
     ) -> Result<Arc<Session>, ApiError> {
         let id = uuid::Uuid::new_v4().simple().to_string();
         let session = Arc::new(Session::new(
@@ -387,6 +393,7 @@ impl SessionRegistry {
             settings,
             self.tracker.clone(),
             pool.lane(self.queue_depth),
+            share,
         )?);
         let mut sessions = lock(&self.sessions);
         if sessions.len() >= self.max {

@@ -18,6 +18,7 @@ use crate::server::extract::{is_json, media_type, parse_json, read_body};
 use crate::server::images::{self, ImageFrame};
 use crate::server::jobs::{JobInput, JobStatus};
 use crate::server::schemas::{LayoutDoc, SequenceDoc, ShapedDoc};
+use crate::server::shares::Client;
 
 /// The answer to `POST /v1/sequences`.
 #[derive(Serialize, Deserialize, ToSchema)]
@@ -70,10 +71,13 @@ impl SequenceOptions {
         (status = 415, description = "Unsupported media type (image frames need the marker detector)", body = Problem,
             content_type = "application/problem+json"),
         (status = 422, description = "Invalid values", body = Problem, content_type = "application/problem+json"),
+        (status = 429, description = "This client holds its share of jobs", body = Problem, content_type = "application/problem+json",
+            headers(("Retry-After" = u32, description = "Seconds to wait"))),
         (status = 503, description = "Job table or fitting queue full", body = Problem, content_type = "application/problem+json",
             headers(("Retry-After" = u32, description = "Seconds to wait")))))]
 pub async fn create_sequence_job(
     State(app): State<AppState>,
+    client: Client,
     Query(options): Query<SequenceOptions>,
     request: Request,
 ) -> Result<impl IntoResponse, ApiError> {
@@ -92,7 +96,8 @@ pub async fn create_sequence_job(
     };
     app.jobs.check_frames(sequence.frames.len())?;
     let input = job_input(sequence, &parts, &app, options.smoothing()?)?;
-    let job = app.jobs.start(input, &app.pool)?;
+    let share = app.shares.jobs.take(&client)?;
+    let job = app.jobs.start(input, &app.pool, share)?;
     let location = format!("/v1/jobs/{}", job.id);
     Ok((
         StatusCode::ACCEPTED,

@@ -15,6 +15,7 @@ use crate::server::error::{ApiError, Problem};
 use crate::server::extract::ApiJson;
 use crate::server::schemas::{DescriptorDoc, LayoutDoc, SessionSettingsDoc};
 use crate::server::sessions::SessionSettings;
+use crate::server::shares::Client;
 use crate::server::stream::{self, Hello};
 use crate::server::{AppState, access};
 
@@ -76,10 +77,13 @@ impl HandView {
         (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid camera or hand", body = Problem, content_type = "application/problem+json"),
+        (status = 429, description = "This client holds its share of sessions", body = Problem, content_type = "application/problem+json",
+            headers(("Retry-After" = u32, description = "Seconds to wait"))),
         (status = 503, description = "Session limit reached", body = Problem, content_type = "application/problem+json",
             headers(("Retry-After" = u32, description = "Seconds to wait")))))]
 pub async fn create_session(
     State(app): State<AppState>,
+    client: Client,
     ApiJson(settings): ApiJson<SessionSettings>,
 ) -> Result<
     (
@@ -89,7 +93,8 @@ pub async fn create_session(
     ),
     ApiError,
 > {
-    let session = app.sessions.create(settings, &app.pool)?;
+    let share = app.shares.sessions.take(&client)?;
+    let session = app.sessions.create(settings, &app.pool, share)?;
     let location = format!("/v1/sessions/{}", session.id);
     Ok((
         StatusCode::CREATED,
@@ -162,10 +167,13 @@ pub struct StreamOptions {
         (status = 403, description = "Origin not allowed", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such session", body = Problem, content_type = "application/problem+json"),
         (status = 426, description = "Upgrade required", body = Problem, content_type = "application/problem+json"),
+        (status = 429, description = "This client holds its share of streams", body = Problem, content_type = "application/problem+json",
+            headers(("Retry-After" = u32, description = "Seconds to wait"))),
         (status = 503, description = "Stream limit reached", body = Problem, content_type = "application/problem+json",
             headers(("Retry-After" = u32, description = "Seconds to wait")))))]
 pub async fn stream_session(
     State(app): State<AppState>,
+    client: Client,
     Path(id): Path<String>,
     Query(options): Query<StreamOptions>,
     headers: HeaderMap,
@@ -185,11 +193,12 @@ pub async fn stream_session(
             app.config.max_streams
         ))
     })?;
+    let share = app.shares.streams.take(&client)?;
     let tasks = app.tasks.clone();
     let upgrade = stream::configure(upgrade, &app, options.echo);
     Ok(upgrade.on_upgrade(move |socket| {
         tasks.track_future(async move {
-            let _slot = slot;
+            let _places = (slot, share);
             if options.echo {
                 stream::serve_echo(socket, app).await
             } else {
