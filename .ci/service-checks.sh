@@ -35,7 +35,8 @@ base="http://127.0.0.1:$port"
 log="$(mktemp)"
 # The fuzzer creates thousands of sessions; the session cap itself is tested
 # in tests/service.rs, so it is raised here rather than hit.
-"$binary" serve --addr "127.0.0.1:$port" --max-sessions 100000 >"$log" 2>&1 &
+"$binary" serve --addr "127.0.0.1:$port" --max-sessions 100000 --max-sessions-per-client 100000 \
+  --max-jobs-per-client 100000 >"$log" 2>&1 &
 server=$!
 stop() {
   kill "$server" 2>/dev/null || true
