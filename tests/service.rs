@@ -2454,3 +2454,31 @@ async fn no_client_takes_more_than_its_share_of_sessions_streams_and_jobs() {
     assert_eq!(upload("bob-93e").await.status(), 202);
     app.shutdown().await;
 }
+
+#[tokio::test]
+async fn one_address_cannot_hold_every_connection() {
+    let app = spawn_app_with(|c| c.max_connections_per_client = 3).await;
+    let mut idle = Vec::new();
+    for _ in 0..3 {
+        idle.push(TcpStream::connect(app.addr).await.unwrap());
+    }
+    // A fourth from the same address is closed at once, unanswered.
+    let (answer, closed) = raw_exchange(
+        app.addr,
+        b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n",
+        Duration::from_secs(2),
+    )
+    .await;
+    assert!(closed && answer.is_empty(), "{answer:?}");
+    // An idle one leaving makes room.
+    idle.pop();
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    let (answer, _) = raw_exchange(
+        app.addr,
+        b"GET /healthz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n",
+        Duration::from_secs(2),
+    )
+    .await;
+    assert!(answer.starts_with("HTTP/1.1 200"), "{answer}");
+    app.shutdown().await;
+}

@@ -120,6 +120,13 @@ pub struct ServerConfig {
     /// Most open WebSocket streams; one more answers 503 with Retry-After.
     #[arg(long, env = "GLOVETRACK_MAX_STREAMS", default_value_t = 1024)]
     pub max_streams: usize,
+    /// Most open connections from one address; further ones are closed at once.
+    #[arg(
+        long,
+        env = "GLOVETRACK_MAX_CONNECTIONS_PER_CLIENT",
+        default_value_t = 512
+    )]
+    pub max_connections_per_client: usize,
     /// Most open HTTP connections (streams not counted); further ones wait to be accepted.
     #[arg(long, env = "GLOVETRACK_MAX_CONNECTIONS", default_value_t = 4096)]
     pub max_connections: usize,

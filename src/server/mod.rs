@@ -192,6 +192,11 @@ pub async fn serve(
         .header_read_timeout(state.config.header_timeout())
         .keep_alive(true);
     let connections = Arc::new(Semaphore::new(state.config.max_connections.max(1)));
+    let per_client = Shares::new(
+        "connections",
+        "--max-connections-per-client",
+        state.config.max_connections_per_client,
+    );
     let http_tasks = TaskTracker::new();
     let janitor = tokio::spawn(expire_regularly(state.clone()));
     tokio::pin!(shutdown);
@@ -212,6 +217,12 @@ pub async fn serve(
                 }
             },
             _ = &mut shutdown => break,
+        };
+        // One address may not hold every connection.
+        let Ok(share) = per_client.take(&shares::Client::at(Some(peer))) else {
+            metrics::counter!("glovetrack_connections_refused_total").increment(1);
+            drop(stream);
+            continue;
         };
         let _ = stream.set_nodelay(true);
         let router = router.clone();
@@ -236,7 +247,7 @@ pub async fn serve(
                     let _ = connection.await;
                 }
             }
-            drop(permit);
+            drop((permit, share));
         });
     }
     drop(listener);

@@ -1,6 +1,7 @@
-//! Fair shares: how many sessions, streams and jobs one client may hold, so
-//! that no client can take every place. A client is its bearer token when
-//! tokens are on, else the address it connects from.
+//! Fair shares: how many sessions, streams, jobs and connections one client
+//! may hold, so that no client can take every place. A client is its bearer
+//! token when tokens are on, else the address it connects from (always the
+//! address for connections, which are counted before any request).
 
 use std::collections::HashMap;
 use std::hash::{DefaultHasher, Hash, Hasher};
@@ -24,7 +25,8 @@ impl Client {
         Client(format!("token {:016x}", h.finish()))
     }
 
-    fn at(addr: Option<SocketAddr>) -> Client {
+    /// The client connecting from `addr` (none: a router driven without a socket).
+    pub fn at(addr: Option<SocketAddr>) -> Client {
         match addr {
             Some(a) => Client(format!("address {}", a.ip())),
             // A router driven without a socket (tests, tools).
