@@ -783,7 +783,7 @@ async fn too_many_request_headers_get_431() {
 }
 
 #[tokio::test]
-async fn slow_request_headers_are_cut_off() {
+async fn slow_request_headers_and_idle_connections_are_cut_off() {
     let app = spawn_app_with(|c| c.header_timeout_ms = 300).await;
     let start = std::time::Instant::now();
     let (_, closed) = raw_exchange(
@@ -796,6 +796,17 @@ async fn slow_request_headers_are_cut_off() {
         closed,
         "the server closes a connection whose headers never end"
     );
+    assert!(start.elapsed() < Duration::from_secs(4));
+    // So is a kept-alive connection that sends nothing after its answer.
+    let start = std::time::Instant::now();
+    let (answer, closed) = raw_exchange(
+        app.addr,
+        b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n",
+        Duration::from_secs(5),
+    )
+    .await;
+    assert!(answer.starts_with("HTTP/1.1 200"), "{answer}");
+    assert!(closed, "an idle kept-alive connection is closed");
     assert!(start.elapsed() < Duration::from_secs(4));
     app.shutdown().await;
 }

@@ -104,7 +104,8 @@ pub struct ServerConfig {
     /// Longest wait for one WebSocket write before the peer counts as stuck.
     #[arg(long, env = "GLOVETRACK_WS_WRITE_TIMEOUT_MS", default_value_t = 10_000)]
     pub ws_write_timeout_ms: u64,
-    /// Time a client has to send the request headers.
+    /// Time a client has to send the request headers; also how long a
+    /// kept-alive connection may sit idle between requests.
     #[arg(long, env = "GLOVETRACK_HEADER_TIMEOUT_MS", default_value_t = 10_000)]
     pub header_timeout_ms: u64,
     /// Longest pause while a request body arrives (408 after it).
