@@ -20,7 +20,8 @@ pub struct ServerConfig {
     /// Largest WebSocket message (and frame); bigger ones close the socket with 1009.
     #[arg(long, env = "GLOVETRACK_WS_MESSAGE_LIMIT", default_value_t = 4 * 1024 * 1024)]
     pub ws_message_limit: usize,
-    /// Cap on bytes waiting to be written to one WebSocket (descriptors are ~3 KiB).
+    /// Cap on bytes waiting to be written to one WebSocket (a native
+    /// descriptor is about 9 KiB, a webxr or openxr one about 12 KiB).
     #[arg(long, env = "GLOVETRACK_WS_WRITE_BUFFER_LIMIT", default_value_t = 256 * 1024)]
     pub ws_write_buffer_limit: usize,
     /// Largest number of pixels an image frame may claim (checked before decoding).
