@@ -810,7 +810,7 @@ async fn too_many_request_headers_get_431() {
 }
 
 #[tokio::test]
-async fn slow_request_headers_are_cut_off() {
+async fn slow_request_headers_and_idle_connections_are_cut_off() {
     let app = spawn_app_with(|c| c.header_timeout_ms = 300).await;
     let start = std::time::Instant::now();
     let (_, closed) = raw_exchange(
@@ -823,6 +823,17 @@ async fn slow_request_headers_are_cut_off() {
         closed,
         "the server closes a connection whose headers never end"
     );
+    assert!(start.elapsed() < Duration::from_secs(4));
+    // So is a kept-alive connection that sends nothing after its answer.
+    let start = std::time::Instant::now();
+    let (answer, closed) = raw_exchange(
+        app.addr,
+        b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n",
+        Duration::from_secs(5),
+    )
+    .await;
+    assert!(answer.starts_with("HTTP/1.1 200"), "{answer}");
+    assert!(closed, "an idle kept-alive connection is closed");
     assert!(start.elapsed() < Duration::from_secs(4));
     app.shutdown().await;
 }
@@ -2070,8 +2081,10 @@ async fn a_session_learns_a_hand_given_by_length_and_shows_it_for_reuse() {
 
 #[tokio::test]
 async fn loadtest_streams_a_recorded_sequence_from_each_sessions_own_place() {
-    let app = spawn_app().await;
     let dir = tempfile::tempdir().unwrap();
+    let tokens = dir.path().join("tokens");
+    std::fs::write(&tokens, "load-3f9a\n").unwrap();
+    let app = spawn_app_with(|c| c.token_file = Some(tokens)).await;
     let seq = dir.path().join("seq.json");
     let bin = env!("CARGO_BIN_EXE_glovetrack");
     let synth = std::process::Command::new(bin)
@@ -2105,7 +2118,17 @@ async fn loadtest_streams_a_recorded_sequence_from_each_sessions_own_place() {
         "20",
     ];
     let mut with = args.map(String::from).to_vec();
-    with.extend(["--seconds", "1", "--json", "--sequence"].map(String::from));
+    with.extend(
+        [
+            "--seconds",
+            "1",
+            "--json",
+            "--token",
+            "load-3f9a",
+            "--sequence",
+        ]
+        .map(String::from),
+    );
     with.push(seq.to_string_lossy().into_owned());
     let out = loadtest(with).await.unwrap();
     assert!(
@@ -2344,5 +2367,156 @@ async fn mediapipe_landmarks_are_tracked_like_the_markers_they_stand_for() {
         "mediapipe.landmarks[1]",
     )
     .await;
+    app.shutdown().await;
+}
+
+#[tokio::test]
+async fn a_job_past_its_limits_is_refused_or_failed_and_its_file_goes_with_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let folder = dir.path().to_path_buf();
+    let app = spawn_app_with(move |c| {
+        c.max_job_frames = 20;
+        c.max_job_result_bytes = 50_000;
+        c.job_dir = Some(folder);
+    })
+    .await;
+    let upload = |frames: usize| {
+        let frames: Vec<Value> = (0..frames).map(|i| frame(i as f64 / 30.0)).collect();
+        let body = json!({"camera": Camera::vga(), "frames": frames}).to_string();
+        let request = app
+            .http
+            .post(app.url("/v1/sequences?causal=true"))
+            .header("content-type", "application/json")
+            .body(body);
+        async move { request.send().await.unwrap() }
+    };
+    assert_problem(upload(21).await, 413, "at most 20 frames").await;
+    // Three frames fit the result limit, twenty do not.
+    let small = upload(3).await.json::<Value>().await.unwrap()["job"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    assert_eq!(wait_for_job(&app, &small).await["state"], "done");
+    let files = || std::fs::read_dir(dir.path()).unwrap().count();
+    assert_eq!(files(), 1, "the job's descriptors are in its own file");
+    let big = upload(20).await.json::<Value>().await.unwrap()["job"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let status = wait_for_job(&app, &big).await;
+    assert_eq!(status["state"], "failed");
+    assert!(
+        status["error"].as_str().unwrap().contains("result limit"),
+        "{status}"
+    );
+    for job in [&small, &big] {
+        let url = app.url(&format!("/v1/jobs/{job}"));
+        assert_eq!(app.http.delete(url).send().await.unwrap().status(), 204);
+    }
+    assert_eq!(files(), 0, "a deleted job's file is removed");
+    app.shutdown().await;
+}
+
+#[tokio::test]
+async fn no_client_takes_more_than_its_share_of_sessions_streams_and_jobs() {
+    let dir = tempfile::tempdir().unwrap();
+    let tokens = dir.path().join("tokens");
+    std::fs::write(&tokens, "alice-7c1\nbob-93e\n").unwrap();
+    let app = spawn_app_with(|c| {
+        c.token_file = Some(tokens);
+        c.max_sessions_per_client = 2;
+        c.max_streams_per_client = 1;
+        c.max_jobs_per_client = 1;
+    })
+    .await;
+    let create = |token: &'static str| {
+        let request = app
+            .http
+            .post(app.url("/v1/sessions"))
+            .bearer_auth(token)
+            .json(&json!({"camera": Camera::vga()}));
+        async move { request.send().await.unwrap() }
+    };
+    let first = create("alice-7c1").await.json::<Value>().await.unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    assert_eq!(create("alice-7c1").await.status(), 201);
+    let r = create("alice-7c1").await;
+    assert_eq!(r.headers()["retry-after"], "1");
+    assert_problem(r, 429, "share of 2 sessions").await;
+    // Another client, from the same address, has its own share.
+    assert_eq!(create("bob-93e").await.status(), 201);
+    // Deleting a session gives its place back.
+    let url = app.url(&format!("/v1/sessions/{first}"));
+    let r = app
+        .http
+        .delete(url)
+        .bearer_auth("alice-7c1")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 204);
+    let second = create("alice-7c1").await.json::<Value>().await.unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    // Streams: one each.
+    let stream = |token: &str| {
+        let url = format!("ws://{}/v1/sessions/{second}/stream", app.addr);
+        let mut request = url.as_str().into_client_request().unwrap();
+        let value = format!("Bearer {token}").parse().unwrap();
+        request.headers_mut().insert("authorization", value);
+        tokio_tungstenite::connect_async(request)
+    };
+    let (mut ws, _) = stream("alice-7c1").await.unwrap();
+    assert_eq!(next_json(&mut ws).await["type"], "hello");
+    match stream("alice-7c1").await {
+        Err(tokio_tungstenite::tungstenite::Error::Http(r)) => assert_eq!(r.status(), 429),
+        other => panic!("expected 429, got {other:?}"),
+    }
+    assert!(stream("bob-93e").await.is_ok());
+    // Jobs: one each.
+    let sequence = json!({"camera": Camera::vga(), "frames": [frame(0.0)]}).to_string();
+    let upload = |token: &'static str| {
+        let request = app
+            .http
+            .post(app.url("/v1/sequences"))
+            .bearer_auth(token)
+            .header("content-type", "application/json")
+            .body(sequence.clone());
+        async move { request.send().await.unwrap() }
+    };
+    assert_eq!(upload("alice-7c1").await.status(), 202);
+    assert_problem(upload("alice-7c1").await, 429, "share of 1 jobs").await;
+    assert_eq!(upload("bob-93e").await.status(), 202);
+    app.shutdown().await;
+}
+
+#[tokio::test]
+async fn one_address_cannot_hold_every_connection() {
+    let app = spawn_app_with(|c| c.max_connections_per_client = 3).await;
+    let mut idle = Vec::new();
+    for _ in 0..3 {
+        idle.push(TcpStream::connect(app.addr).await.unwrap());
+    }
+    // A fourth from the same address is closed at once, unanswered.
+    let (answer, closed) = raw_exchange(
+        app.addr,
+        b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n",
+        Duration::from_secs(2),
+    )
+    .await;
+    assert!(closed && answer.is_empty(), "{answer:?}");
+    // An idle one leaving makes room.
+    idle.pop();
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    let (answer, _) = raw_exchange(
+        app.addr,
+        b"GET /healthz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n",
+        Duration::from_secs(2),
+    )
+    .await;
+    assert!(answer.starts_with("HTTP/1.1 200"), "{answer}");
     app.shutdown().await;
 }

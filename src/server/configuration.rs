@@ -20,7 +20,8 @@ pub struct ServerConfig {
     /// Largest WebSocket message (and frame); bigger ones close the socket with 1009.
     #[arg(long, env = "GLOVETRACK_WS_MESSAGE_LIMIT", default_value_t = 4 * 1024 * 1024)]
     pub ws_message_limit: usize,
-    /// Cap on bytes waiting to be written to one WebSocket (descriptors are ~3 KiB).
+    /// Cap on bytes waiting to be written to one WebSocket (a native
+    /// descriptor is about 9 KiB, a webxr or openxr one about 12 KiB).
     #[arg(long, env = "GLOVETRACK_WS_WRITE_BUFFER_LIMIT", default_value_t = 256 * 1024)]
     pub ws_write_buffer_limit: usize,
     /// Largest number of pixels an image frame may claim (checked before decoding).
@@ -52,12 +53,37 @@ pub struct ServerConfig {
     /// Fitting threads; 0 means one per core.
     #[arg(long, env = "GLOVETRACK_WORKERS", default_value_t = 0)]
     pub workers: usize,
+    /// Most live sessions one client may hold (a client is its token, or
+    /// without tokens its address); one more answers 429.
+    #[arg(
+        long,
+        env = "GLOVETRACK_MAX_SESSIONS_PER_CLIENT",
+        default_value_t = 256
+    )]
+    pub max_sessions_per_client: usize,
+    /// Most open streams one client may hold; one more answers 429.
+    #[arg(long, env = "GLOVETRACK_MAX_STREAMS_PER_CLIENT", default_value_t = 256)]
+    pub max_streams_per_client: usize,
+    /// Most jobs one client may hold (queued, running or kept); one more answers 429.
+    #[arg(long, env = "GLOVETRACK_MAX_JOBS_PER_CLIENT", default_value_t = 16)]
+    pub max_jobs_per_client: usize,
     /// Most sequence jobs kept at once (queued, running or finished).
     #[arg(long, env = "GLOVETRACK_MAX_JOBS", default_value_t = 64)]
     pub max_jobs: usize,
     /// How long a finished job and its descriptors are kept.
     #[arg(long, env = "GLOVETRACK_JOB_RETENTION_SECS", default_value_t = 600)]
     pub job_retention_secs: u64,
+    /// Most frames in one job's sequence (an hour at 30 Hz); more is 413.
+    #[arg(long, env = "GLOVETRACK_MAX_JOB_FRAMES", default_value_t = 108_000)]
+    pub max_job_frames: usize,
+    /// Most bytes of one job's descriptors; a job that passes it fails.
+    /// Native descriptors are about 9 KiB a frame.
+    #[arg(long, env = "GLOVETRACK_MAX_JOB_RESULT_BYTES", default_value_t = 1 << 30)]
+    pub max_job_result_bytes: u64,
+    /// Folder of the jobs' result files (default: the system's temporary
+    /// folder). Results are streamed from there, never held in memory.
+    #[arg(long, env = "GLOVETRACK_JOB_DIR")]
+    pub job_dir: Option<std::path::PathBuf>,
     /// Origins whose pages may use the service, comma-separated (`*` for
     /// any): CORS for REST, and who may open a WebSocket. A preflight or a
     /// POST, PUT, PATCH or DELETE from another origin is refused (403). A
@@ -79,7 +105,8 @@ pub struct ServerConfig {
     /// Longest wait for one WebSocket write before the peer counts as stuck.
     #[arg(long, env = "GLOVETRACK_WS_WRITE_TIMEOUT_MS", default_value_t = 10_000)]
     pub ws_write_timeout_ms: u64,
-    /// Time a client has to send the request headers.
+    /// Time a client has to send the request headers; also how long a
+    /// kept-alive connection may sit idle between requests.
     #[arg(long, env = "GLOVETRACK_HEADER_TIMEOUT_MS", default_value_t = 10_000)]
     pub header_timeout_ms: u64,
     /// Longest pause while a request body arrives (408 after it).
@@ -95,6 +122,13 @@ pub struct ServerConfig {
     /// Most open WebSocket streams; one more answers 503 with Retry-After.
     #[arg(long, env = "GLOVETRACK_MAX_STREAMS", default_value_t = 1024)]
     pub max_streams: usize,
+    /// Most open connections from one address; further ones are closed at once.
+    #[arg(
+        long,
+        env = "GLOVETRACK_MAX_CONNECTIONS_PER_CLIENT",
+        default_value_t = 512
+    )]
+    pub max_connections_per_client: usize,
     /// Most open HTTP connections (streams not counted); further ones wait to be accepted.
     #[arg(long, env = "GLOVETRACK_MAX_CONNECTIONS", default_value_t = 4096)]
     pub max_connections: usize,
@@ -143,6 +177,16 @@ impl ServerConfig {
                 .map(|n| n.get())
                 .unwrap_or(1),
             n => n,
+        }
+    }
+
+    /// What one job may take.
+    pub fn job_limits(&self) -> crate::server::jobs::JobLimits {
+        crate::server::jobs::JobLimits {
+            max_jobs: self.max_jobs,
+            max_frames: self.max_job_frames,
+            max_result_bytes: self.max_job_result_bytes,
+            dir: self.job_dir.clone().unwrap_or_else(std::env::temp_dir),
         }
     }
 

@@ -37,6 +37,7 @@ pub mod openapi;
 mod routes;
 pub mod schemas;
 pub mod sessions;
+pub mod shares;
 pub mod stream;
 pub mod telemetry;
 pub mod workers;
@@ -46,6 +47,7 @@ pub use configuration::ServerConfig;
 use access::{TokenFileError, Tokens};
 use jobs::JobRegistry;
 use sessions::SessionRegistry;
+use shares::Shares;
 use workers::WorkerPool;
 
 /// Everything the handlers share.
@@ -63,6 +65,15 @@ pub struct App {
     pub tasks: TaskTracker,
     /// One permit per stream that may still open.
     pub stream_slots: Arc<Semaphore>,
+    /// What each client holds of the sessions, streams and jobs.
+    pub shares: ClientShares,
+}
+
+/// Each client's share of the places (see [`shares`]).
+pub struct ClientShares {
+    pub sessions: Arc<Shares>,
+    pub streams: Arc<Shares>,
+    pub jobs: Arc<Shares>,
 }
 
 /// The shared state of the routes.
@@ -88,12 +99,25 @@ impl App {
                 config.session_queue_depth,
                 config.session_tracker(),
             ),
-            jobs: JobRegistry::new(config.max_jobs),
+            jobs: JobRegistry::new(config.job_limits()),
             pool,
             metrics: telemetry::metrics_handle(),
             shutdown: CancellationToken::new(),
             tasks: TaskTracker::new(),
             stream_slots: Arc::new(Semaphore::new(config.max_streams)),
+            shares: ClientShares {
+                sessions: Shares::new(
+                    "sessions",
+                    "--max-sessions-per-client",
+                    config.max_sessions_per_client,
+                ),
+                streams: Shares::new(
+                    "streams",
+                    "--max-streams-per-client",
+                    config.max_streams_per_client,
+                ),
+                jobs: Shares::new("jobs", "--max-jobs-per-client", config.max_jobs_per_client),
+            },
             config,
         }))
     }
@@ -168,6 +192,11 @@ pub async fn serve(
         .header_read_timeout(state.config.header_timeout())
         .keep_alive(true);
     let connections = Arc::new(Semaphore::new(state.config.max_connections.max(1)));
+    let per_client = Shares::new(
+        "connections",
+        "--max-connections-per-client",
+        state.config.max_connections_per_client,
+    );
     let http_tasks = TaskTracker::new();
     let janitor = tokio::spawn(expire_regularly(state.clone()));
     tokio::pin!(shutdown);
@@ -177,7 +206,7 @@ pub async fn serve(
             _ = &mut shutdown => break,
         };
         let Ok(permit) = permit else { break };
-        let (stream, _peer) = tokio::select! {
+        let (stream, peer) = tokio::select! {
             accepted = listener.accept() => match accepted {
                 Ok(a) => a,
                 Err(e) => {
@@ -189,11 +218,22 @@ pub async fn serve(
             },
             _ = &mut shutdown => break,
         };
+        // One address may not hold every connection.
+        let Ok(share) = per_client.take(&shares::Client::at(Some(peer))) else {
+            metrics::counter!("glovetrack_connections_refused_total").increment(1);
+            drop(stream);
+            continue;
+        };
         let _ = stream.set_nodelay(true);
         let router = router.clone();
-        let service = hyper::service::service_fn(move |request: axum::http::Request<Incoming>| {
-            router.clone().call(request)
-        });
+        let service =
+            hyper::service::service_fn(move |mut request: axum::http::Request<Incoming>| {
+                // Where the request came from: the client of the fair shares.
+                request
+                    .extensions_mut()
+                    .insert(axum::extract::ConnectInfo(peer));
+                router.clone().call(request)
+            });
         let connection = http
             .serve_connection(TokioIo::new(stream), service)
             .with_upgrades();
@@ -207,7 +247,7 @@ pub async fn serve(
                     let _ = connection.await;
                 }
             }
-            drop(permit);
+            drop((permit, share));
         });
     }
     drop(listener);
