@@ -291,9 +291,12 @@ fn convert_streaming(file: File, writer: RecordingWriter) -> Body {
         }
         let _ = tx.blocking_send(Ok(chunk));
     });
-    Body::from_stream(futures_util::stream::unfold(rx, |mut rx| async move {
-        rx.recv().await.map(|chunk| (chunk, rx))
-    }))
+    // Fused: the body may be polled again after its end (an unfused unfold
+    // panics then).
+    Body::from_stream(futures_util::StreamExt::fuse(futures_util::stream::unfold(
+        rx,
+        |mut rx| async move { rx.recv().await.map(|chunk| (chunk, rx)) },
+    )))
 }
 
 fn append_line(job: &Job, descriptor: &Descriptor) -> Result<(), ApiError> {
@@ -512,5 +515,27 @@ impl JobRegistry {
         jobs.retain(|_, j| !j.expired(retention));
         metrics::gauge!("glovetrack_jobs").set(jobs.len() as f64);
         before - jobs.len()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use futures_util::StreamExt;
+    use glovetrack_core::layout::{Layout, RecordingWriter};
+    use glovetrack_core::{Camera, HandGeometry};
+
+    #[tokio::test]
+    async fn a_converted_download_may_be_polled_after_its_end() {
+        let file = tempfile::tempfile().unwrap();
+        let camera: Camera = serde_json::from_str(
+            r#"{"fx": 525, "fy": 525, "cx": 319.5, "cy": 239.5, "width": 640, "height": 480}"#,
+        )
+        .unwrap();
+        let writer = RecordingWriter::new(Layout::Csv, &camera, &HandGeometry::default(), &[]);
+        let mut body = super::convert_streaming(file, writer).into_data_stream();
+        let header = body.next().await.unwrap().unwrap();
+        assert!(header.starts_with(b"frame,t,status"));
+        assert!(body.next().await.is_none());
+        assert!(body.next().await.is_none(), "polled again after its end");
     }
 }
