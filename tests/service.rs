@@ -2493,3 +2493,76 @@ async fn one_address_cannot_hold_every_connection() {
     assert!(answer.starts_with("HTTP/1.1 200"), "{answer}");
     app.shutdown().await;
 }
+
+#[tokio::test]
+async fn a_causal_jobs_descriptors_can_be_read_while_it_runs_from_a_cursor() {
+    let app = spawn_app().await;
+    let frames: Vec<Value> = (0..400).map(|i| frame(i as f64 / 30.0)).collect();
+    let body = json!({"camera": Camera::vga(), "frames": frames}).to_string();
+    let r = app
+        .http
+        .post(app.url("/v1/sequences?causal=true"))
+        .header("content-type", "application/json")
+        .body(body)
+        .send()
+        .await
+        .unwrap();
+    let job = r.json::<Value>().await.unwrap()["job"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let get = |query: String| {
+        let request = app
+            .http
+            .get(app.url(&format!("/v1/jobs/{job}/descriptors{query}")));
+        async move { request.send().await.unwrap() }
+    };
+    let state = |app: &TestApp| {
+        let request = app.http.get(app.url(&format!("/v1/jobs/{job}")));
+        async move { request.send().await.unwrap().json::<Value>().await.unwrap()["state"].clone() }
+    };
+    let (mut got, mut reads) = (Vec::<Value>::new(), 0);
+    loop {
+        let done = state(&app).await == "done";
+        if !done {
+            // Without a cursor a running job is 409, as before.
+            let r = get(String::new()).await;
+            if state(&app).await != "done" {
+                assert_problem(r, 409, "not done").await;
+            }
+        }
+        let r = get(format!("?from={}", got.len())).await;
+        assert_eq!(r.status(), 200);
+        let text = r.text().await.unwrap();
+        got.extend(
+            text.lines()
+                .map(|l| serde_json::from_str::<Value>(l).unwrap()),
+        );
+        reads += 1;
+        if done {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    assert!(reads >= 1);
+    assert_eq!(got.len(), 400);
+    for (i, d) in got.iter().enumerate() {
+        assert_eq!(d["frame"], i, "whole lines, in order, none twice");
+    }
+    // A cursor works in any per-frame layout.
+    let text = get("?from=395&layout=openxr".into())
+        .await
+        .text()
+        .await
+        .unwrap();
+    let tail: Vec<Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(tail.len(), 5);
+    assert_eq!(
+        (tail[0]["frame"].clone(), tail[0]["layout"].clone()),
+        (json!(395), json!("openxr"))
+    );
+    app.shutdown().await;
+}

@@ -119,15 +119,22 @@ impl Job {
         }
     }
 
-    /// The descriptors in `layout` once done, with their media type: JSON
-    /// Lines, or for a recording layout one BVH or CSV document, streamed
-    /// from the job's file; 409 before.
-    pub fn download(&self, layout: Layout) -> Result<(&'static str, Body), ApiError> {
-        let p = lock(&self.progress);
+    /// The descriptors in `layout` from frame `from` on, with their media
+    /// type, streamed from the job's file: JSON Lines, or once done one BVH
+    /// or CSV document. While the job runs, and only if `from` is given, the
+    /// JSON layouts give the frames written so far (a causal job writes each
+    /// as it is fitted; a steadied or smoothed one writes all at the end);
+    /// otherwise a job not done, and a failed one, is 409.
+    pub fn download(
+        &self,
+        layout: Layout,
+        from: Option<usize>,
+    ) -> Result<(&'static str, Body), ApiError> {
+        let mut p = lock(&self.progress);
         let hand = match p.state {
-            JobState::Done => p.hand.clone().ok_or_else(|| {
+            JobState::Done => Some(p.hand.clone().ok_or_else(|| {
                 ApiError::Internal(format!("job {} is done without a hand", self.id))
-            })?,
+            })?),
             JobState::Failed => {
                 return Err(ApiError::Conflict(format!(
                     "job {} failed: {}",
@@ -135,23 +142,50 @@ impl Job {
                     p.error.as_deref().unwrap_or("unknown cause")
                 )));
             }
-            _ => {
+            _ if layout.is_recording() || from.is_none() => {
                 return Err(ApiError::Conflict(format!(
-                    "job {} is not done yet; poll GET /v1/jobs/{}",
+                    "job {} is not done yet; poll GET /v1/jobs/{} (or read a causal job's \
+                     frames so far with ?from=N)",
                     self.id, self.id
                 )));
             }
+            _ => None,
         };
+        // Only whole lines: what is flushed so far.
+        if let Some(results) = p.results.as_mut() {
+            results
+                .flush()
+                .map_err(|e| ApiError::Internal(format!("job {} results: {e}", self.id)))?;
+        }
+        let written = p.result_bytes;
         drop(p);
         // An open file stays readable if the job is removed meanwhile.
         let file = File::open(&self.path)
             .map_err(|e| ApiError::Internal(format!("job {} results: {e}", self.id)))?;
-        if layout == Layout::Native {
-            let stream = tokio_util::io::ReaderStream::new(tokio::fs::File::from_std(file));
+        let from = from.unwrap_or(0);
+        if layout == Layout::Native && from == 0 && hand.is_some() {
+            let whole = tokio::io::AsyncReadExt::take(tokio::fs::File::from_std(file), written);
+            let stream = tokio_util::io::ReaderStream::new(whole);
             return Ok((layout.media_type(), Body::from_stream(stream)));
         }
-        let writer = RecordingWriter::new(layout, &self.camera, &hand, &self.times);
-        Ok((layout.media_type(), convert_streaming(file, writer)))
+        let file = std::io::Read::take(file, written);
+        let writer = match (layout, hand) {
+            (Layout::Native, _) => None,
+            (_, Some(hand)) => Some(RecordingWriter::new(
+                layout,
+                &self.camera,
+                &hand,
+                &self.times,
+            )),
+            // Per-frame layouts need no hand.
+            (_, None) => Some(RecordingWriter::new(
+                layout,
+                &self.camera,
+                &HandGeometry::default(),
+                &self.times,
+            )),
+        };
+        Ok((layout.media_type(), convert_streaming(file, from, writer)))
     }
 
     fn finish(&self, state: JobState, error: Option<String>) {
@@ -264,23 +298,34 @@ impl Run {
 /// Chunks of a converted download, sent as they fill.
 const DOWNLOAD_CHUNK: usize = 64 * 1024;
 
-/// A job's result file read line by line on a blocking thread and written
-/// in another layout, a few chunks ahead of the reader.
-fn convert_streaming(file: File, writer: RecordingWriter) -> Body {
+/// A job's result file read line by line on a blocking thread from frame
+/// `from` on, and written in another layout (`None`: as it is), a few
+/// chunks ahead of the reader.
+fn convert_streaming(
+    file: impl std::io::Read + Send + 'static,
+    from: usize,
+    writer: Option<RecordingWriter>,
+) -> Body {
     let (tx, rx) = tokio::sync::mpsc::channel::<std::io::Result<String>>(4);
     tokio::task::spawn_blocking(move || {
-        let mut chunk = writer.header();
-        for line in BufReader::new(file).lines() {
-            let descriptor = line.and_then(|l| {
-                serde_json::from_str::<Descriptor>(&l)
-                    .map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidData, e))
-            });
-            match descriptor {
-                Ok(d) => writer.frame(&d, &mut chunk),
-                Err(e) => {
-                    let _ = tx.blocking_send(Err(e));
-                    return;
+        let mut chunk = writer
+            .as_ref()
+            .map(RecordingWriter::header)
+            .unwrap_or_default();
+        for line in BufReader::new(file).lines().skip(from) {
+            let written = line.and_then(|line| match &writer {
+                None => {
+                    chunk.push_str(&line);
+                    chunk.push('\n');
+                    Ok(())
                 }
+                Some(writer) => serde_json::from_str::<Descriptor>(&line)
+                    .map(|d| writer.frame(&d, &mut chunk))
+                    .map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidData, e)),
+            });
+            if let Err(e) = written {
+                let _ = tx.blocking_send(Err(e));
+                return;
             }
             if chunk.len() >= DOWNLOAD_CHUNK {
                 // The reader hung up: stop.
@@ -300,8 +345,8 @@ fn append_line(job: &Job, descriptor: &Descriptor) -> Result<(), ApiError> {
     let mut line = serde_json::to_vec(descriptor).map_err(|e| ApiError::Internal(e.to_string()))?;
     line.push(b'\n');
     let mut p = lock(&job.progress);
-    p.result_bytes += line.len() as u64;
-    if p.result_bytes > p.max_result_bytes {
+    let total = p.result_bytes + line.len() as u64;
+    if total > p.max_result_bytes {
         return Err(ApiError::TooLarge(format!(
             "the descriptors pass the job result limit of {} bytes (--max-job-result-bytes)",
             p.max_result_bytes
@@ -313,7 +358,9 @@ fn append_line(job: &Job, descriptor: &Descriptor) -> Result<(), ApiError> {
         .ok_or_else(|| ApiError::Internal(format!("job {} has no open results", job.id)))?;
     results
         .write_all(&line)
-        .map_err(|e| ApiError::Internal(format!("job {} results: {e}", job.id)))
+        .map_err(|e| ApiError::Internal(format!("job {} results: {e}", job.id)))?;
+    p.result_bytes = total;
+    Ok(())
 }
 
 impl Drop for Job {

@@ -239,6 +239,11 @@ pub struct DownloadOptions {
     /// frame.
     #[param(value_type = Option<LayoutDoc>)]
     pub layout: Option<Layout>,
+    /// Start at this frame. With it a client may read a causal job's
+    /// descriptors while it runs: each call gives the frames written since,
+    /// and `GET /v1/jobs/{id}` says when all are. Without it, a job not
+    /// done is 409.
+    pub from: Option<usize>,
 }
 
 /// Download a finished job's descriptors: JSON Lines, one per frame, or a
@@ -253,13 +258,14 @@ pub struct DownloadOptions {
         (status = 200, description = "The recording as CSV (`?layout=csv`)", content_type = "text/csv",
             body = String),
         (status = 404, description = "No such job", body = Problem, content_type = "application/problem+json"),
-        (status = 409, description = "The job is not done (or failed)", body = Problem, content_type = "application/problem+json")))]
+        (status = 409, description = "The job failed, or is not done (without `from`, or in a recording layout)", body = Problem,
+            content_type = "application/problem+json")))]
 pub async fn get_job_descriptors(
     State(app): State<AppState>,
     Path(id): Path<String>,
     Query(options): Query<DownloadOptions>,
 ) -> Result<impl IntoResponse, ApiError> {
     let job = app.jobs.get(&id)?;
-    let (media_type, body) = job.download(options.layout.unwrap_or_default())?;
+    let (media_type, body) = job.download(options.layout.unwrap_or_default(), options.from)?;
     Ok(([(header::CONTENT_TYPE, media_type)], body))
 }
