@@ -82,6 +82,23 @@ impl TestApp {
             .unwrap()
     }
 
+    /// Uploads a sequence (JSON text) as a job with `query`; its id.
+    async fn start_job(&self, sequence: &str, query: &str) -> String {
+        let r = self
+            .http
+            .post(self.url(&format!("/v1/sequences{query}")))
+            .header("content-type", "application/json")
+            .body(sequence.to_string())
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), 202);
+        r.json::<Value>().await.unwrap()["job"]
+            .as_str()
+            .unwrap()
+            .to_string()
+    }
+
     async fn session(&self, id: &str) -> Value {
         self.http
             .get(self.url(&format!("/v1/sessions/{id}")))
@@ -1686,19 +1703,7 @@ async fn a_job_a_stream_the_command_line_and_direct_tracking_give_identical_join
 
 /// Uploads a sequence as a job (with `query`), waits, and returns its descriptors.
 async fn job_descriptors(app: &TestApp, sequence: &str, query: &str) -> Vec<Value> {
-    let r = app
-        .http
-        .post(app.url(&format!("/v1/sequences{query}")))
-        .header("content-type", "application/json")
-        .body(sequence.to_string())
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 202);
-    let job = r.json::<Value>().await.unwrap()["job"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let job = app.start_job(sequence, query).await;
     let status = wait_for_job(app, &job).await;
     assert_eq!(status["state"], "done", "{status}");
     assert_eq!(status["frames_done"], status["frames"], "{status}");
@@ -2193,18 +2198,7 @@ async fn a_finished_job_downloads_in_every_layout() {
     let sequence = json!({"camera": Camera::vga(), "frames": frames}).to_string();
     let native = job_descriptors(&app, &sequence, "?causal=true").await;
     assert_eq!(native.len(), 12);
-    let r = app
-        .http
-        .post(app.url("/v1/sequences?causal=true"))
-        .header("content-type", "application/json")
-        .body(sequence)
-        .send()
-        .await
-        .unwrap();
-    let job = r.json::<Value>().await.unwrap()["job"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let job = app.start_job(&sequence, "?causal=true").await;
     wait_for_job(&app, &job).await;
     let download = |layout: &str| {
         let url = app.url(&format!("/v1/jobs/{job}/descriptors?layout={layout}"));
@@ -2499,18 +2493,7 @@ async fn a_causal_jobs_descriptors_can_be_read_while_it_runs_from_a_cursor() {
     let app = spawn_app().await;
     let frames: Vec<Value> = (0..400).map(|i| frame(i as f64 / 30.0)).collect();
     let body = json!({"camera": Camera::vga(), "frames": frames}).to_string();
-    let r = app
-        .http
-        .post(app.url("/v1/sequences?causal=true"))
-        .header("content-type", "application/json")
-        .body(body)
-        .send()
-        .await
-        .unwrap();
-    let job = r.json::<Value>().await.unwrap()["job"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let job = app.start_job(&body, "?causal=true").await;
     let get = |query: String| {
         let request = app
             .http
