@@ -64,7 +64,10 @@ import { GlovetrackClient } from '/client/glovetrack.js';
   };
   const live = { received: 0, dropped: 0, arrivals: [], latencies: [] };
   let source = null;
-  const client = new GlovetrackClient();
+  // A service started with --token-file: open the page as /#token=TOKEN
+  // (a fragment never reaches the server or its logs).
+  const token = new URLSearchParams(location.hash.slice(1)).get('token') || undefined;
+  const client = new GlovetrackClient({ token });
 
   // ---- small helpers -------------------------------------------------------
 

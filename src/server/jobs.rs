@@ -336,9 +336,9 @@ fn convert_streaming(
         }
         let _ = tx.blocking_send(Ok(chunk));
     });
-    Body::from_stream(futures_util::stream::unfold(rx, |mut rx| async move {
-        rx.recv().await.map(|chunk| (chunk, rx))
-    }))
+    // A receiver may be polled again after its end (the body layers do).
+    let mut rx = rx;
+    Body::from_stream(futures_util::stream::poll_fn(move |cx| rx.poll_recv(cx)))
 }
 
 fn append_line(job: &Job, descriptor: &Descriptor) -> Result<(), ApiError> {

@@ -600,3 +600,23 @@ test('sendLandmarks takes a HandLandmarker result object as MediaPipe returns it
   assert.deepEqual(problems, []);
   await page.close();
 });
+
+test('the service\'s own page takes the token from its fragment and plays the demo', async () => {
+  const page = await browser.newPage();
+  const problems = [];
+  page.on('pageerror', (e) => problems.push(`exception: ${e.message}`));
+  await page.goto(`${service}/?demo=1#token=${token}`);
+  await page.waitForFunction(
+    () => Number(document.querySelector('#frames').textContent) >= 30,
+    null,
+    { timeout: 30_000 },
+  );
+  assert.deepEqual(problems, []);
+  await page.close();
+  // Without it the page says why instead of tracking.
+  const bare = await browser.newPage();
+  await bare.goto(`${service}/?demo=1`);
+  await bare.waitForFunction(() => /token|401/i.test(document.body.innerText), null, { timeout: 15_000 });
+  assert.equal(await bare.evaluate(() => Number(document.querySelector('#frames').textContent)), 0);
+  await bare.close();
+});
