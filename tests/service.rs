@@ -82,6 +82,23 @@ impl TestApp {
             .unwrap()
     }
 
+    /// Uploads a sequence (JSON text) as a job with `query`; its id.
+    async fn start_job(&self, sequence: &str, query: &str) -> String {
+        let r = self
+            .http
+            .post(self.url(&format!("/v1/sequences{query}")))
+            .header("content-type", "application/json")
+            .body(sequence.to_string())
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), 202);
+        r.json::<Value>().await.unwrap()["job"]
+            .as_str()
+            .unwrap()
+            .to_string()
+    }
+
     async fn session(&self, id: &str) -> Value {
         self.http
             .get(self.url(&format!("/v1/sessions/{id}")))
@@ -1713,19 +1730,7 @@ async fn a_job_a_stream_the_command_line_and_direct_tracking_give_identical_join
 
 /// Uploads a sequence as a job (with `query`), waits, and returns its descriptors.
 async fn job_descriptors(app: &TestApp, sequence: &str, query: &str) -> Vec<Value> {
-    let r = app
-        .http
-        .post(app.url(&format!("/v1/sequences{query}")))
-        .header("content-type", "application/json")
-        .body(sequence.to_string())
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 202);
-    let job = r.json::<Value>().await.unwrap()["job"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let job = app.start_job(sequence, query).await;
     let status = wait_for_job(app, &job).await;
     assert_eq!(status["state"], "done", "{status}");
     assert_eq!(status["frames_done"], status["frames"], "{status}");
@@ -2220,18 +2225,7 @@ async fn a_finished_job_downloads_in_every_layout() {
     let sequence = json!({"camera": Camera::vga(), "frames": frames}).to_string();
     let native = job_descriptors(&app, &sequence, "?causal=true").await;
     assert_eq!(native.len(), 12);
-    let r = app
-        .http
-        .post(app.url("/v1/sequences?causal=true"))
-        .header("content-type", "application/json")
-        .body(sequence)
-        .send()
-        .await
-        .unwrap();
-    let job = r.json::<Value>().await.unwrap()["job"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let job = app.start_job(&sequence, "?causal=true").await;
     wait_for_job(&app, &job).await;
     let download = |layout: &str| {
         let url = app.url(&format!("/v1/jobs/{job}/descriptors?layout={layout}"));
@@ -2518,5 +2512,67 @@ async fn one_address_cannot_hold_every_connection() {
     )
     .await;
     assert!(answer.starts_with("HTTP/1.1 200"), "{answer}");
+    app.shutdown().await;
+}
+
+#[tokio::test]
+async fn a_causal_jobs_descriptors_can_be_read_while_it_runs_from_a_cursor() {
+    let app = spawn_app().await;
+    let frames: Vec<Value> = (0..400).map(|i| frame(i as f64 / 30.0)).collect();
+    let body = json!({"camera": Camera::vga(), "frames": frames}).to_string();
+    let job = app.start_job(&body, "?causal=true").await;
+    let get = |query: String| {
+        let request = app
+            .http
+            .get(app.url(&format!("/v1/jobs/{job}/descriptors{query}")));
+        async move { request.send().await.unwrap() }
+    };
+    let state = |app: &TestApp| {
+        let request = app.http.get(app.url(&format!("/v1/jobs/{job}")));
+        async move { request.send().await.unwrap().json::<Value>().await.unwrap()["state"].clone() }
+    };
+    let (mut got, mut reads) = (Vec::<Value>::new(), 0);
+    loop {
+        let done = state(&app).await == "done";
+        if !done {
+            // Without a cursor a running job is 409, as before.
+            let r = get(String::new()).await;
+            if state(&app).await != "done" {
+                assert_problem(r, 409, "not done").await;
+            }
+        }
+        let r = get(format!("?from={}", got.len())).await;
+        assert_eq!(r.status(), 200);
+        let text = r.text().await.unwrap();
+        got.extend(
+            text.lines()
+                .map(|l| serde_json::from_str::<Value>(l).unwrap()),
+        );
+        reads += 1;
+        if done {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    assert!(reads >= 1);
+    assert_eq!(got.len(), 400);
+    for (i, d) in got.iter().enumerate() {
+        assert_eq!(d["frame"], i, "whole lines, in order, none twice");
+    }
+    // A cursor works in any per-frame layout.
+    let text = get("?from=395&layout=openxr".into())
+        .await
+        .text()
+        .await
+        .unwrap();
+    let tail: Vec<Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(tail.len(), 5);
+    assert_eq!(
+        (tail[0]["frame"].clone(), tail[0]["layout"].clone()),
+        (json!(395), json!("openxr"))
+    );
     app.shutdown().await;
 }
