@@ -264,7 +264,7 @@ pub struct SequenceDoc {
     /// landmarks are mirrored back and MediaPipe's hand labels taken as
     /// they are; otherwise the labels are swapped. Default false.
     #[serde(default)]
-    mediapipe_mirrored: Option<bool>,
+    mediapipe_mirrored: bool,
     #[schema(min_items = 1)]
     frames: Vec<FrameDoc>,
 }
@@ -284,10 +284,10 @@ pub struct SessionSettingsDoc {
     /// How the session's descriptors are written unless a request asks
     /// otherwise: `native` (default), `webxr`, `openxr` or `mediapipe`.
     #[serde(default)]
-    layout: Option<LayoutDoc>,
+    layout: LayoutDoc,
     /// As a sequence's `mediapipe_mirrored`.
     #[serde(default)]
-    mediapipe_mirrored: Option<bool>,
+    mediapipe_mirrored: bool,
 }
 
 /// How descriptors are written: `native` (INTERFACES §2), `webxr`,

@@ -243,7 +243,8 @@ pub struct DownloadOptions {
     /// descriptors while it runs: each call gives the frames written since,
     /// and `GET /v1/jobs/{id}` says when all are. Without it, a job not
     /// done is 409.
-    pub from: Option<usize>,
+    #[param(value_type = Option<i64>, minimum = 0, maximum = 4294967295_i64)]
+    pub from: Option<u32>,
 }
 
 /// Download a finished job's descriptors: JSON Lines, one per frame, or a
@@ -251,12 +252,10 @@ pub struct DownloadOptions {
 #[utoipa::path(get, path = "/v1/jobs/{id}/descriptors", tag = "jobs",
     params(("id" = String, Path, description = "Job id"), DownloadOptions),
     responses(
-        (status = 200, description = "One descriptor per line, in frame order", content_type = "application/jsonl",
-            body = ShapedDoc),
-        (status = 200, description = "The recording as BVH (`?layout=bvh`)", content_type = "application/x-bvh",
-            body = String),
-        (status = 200, description = "The recording as CSV (`?layout=csv`)", content_type = "text/csv",
-            body = String),
+        (status = 200, description = "One descriptor per line in frame order (JSON Lines), or the recording as BVH \
+            (`?layout=bvh`) or CSV (`?layout=csv`)",
+            content((ShapedDoc = "application/jsonl"), (String = "application/x-bvh"), (String = "text/csv"))),
+        (status = 400, description = "A malformed query (an unknown layout)", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such job", body = Problem, content_type = "application/problem+json"),
         (status = 409, description = "The job failed, or is not done (without `from`, or in a recording layout)", body = Problem,
             content_type = "application/problem+json")))]
@@ -266,6 +265,7 @@ pub async fn get_job_descriptors(
     Query(options): Query<DownloadOptions>,
 ) -> Result<impl IntoResponse, ApiError> {
     let job = app.jobs.get(&id)?;
-    let (media_type, body) = job.download(options.layout.unwrap_or_default(), options.from)?;
+    let from = options.from.map(|f| f as usize);
+    let (media_type, body) = job.download(options.layout.unwrap_or_default(), from)?;
     Ok(([(header::CONTENT_TYPE, media_type)], body))
 }
