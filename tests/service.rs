@@ -2407,6 +2407,13 @@ async fn a_job_past_its_limits_is_refused_or_failed_and_its_file_goes_with_it() 
         let url = app.url(&format!("/v1/jobs/{job}"));
         assert_eq!(app.http.delete(url).send().await.unwrap().status(), 204);
     }
+    // The last worker step may still hold a job for a moment.
+    for _ in 0..100 {
+        if files() == 0 {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
     assert_eq!(files(), 0, "a deleted job's file is removed");
     app.shutdown().await;
 }

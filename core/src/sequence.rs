@@ -175,8 +175,12 @@ pub struct MediaPipeResult {
     )]
     pub world_landmarks: Vec<Vec<NormalizedLandmark>>,
     /// Per hand, its categories (`Left`, `Right`).
-    #[serde(default, alias = "handednesses", skip_serializing_if = "Vec::is_empty")]
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub handedness: Vec<Vec<MediaPipeCategory>>,
+    /// The older name of `handedness`, which MediaPipe's JavaScript results
+    /// still carry beside it; read when `handedness` is absent.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub handednesses: Vec<Vec<MediaPipeCategory>>,
 }
 
 /// One MediaPipe landmark.
@@ -222,8 +226,12 @@ impl MediaPipeResult {
             (Handedness::Right, true) | (Handedness::Left, false) => "right",
             _ => "left",
         };
-        let labelled = self
-            .handedness
+        let labels = if self.handedness.is_empty() {
+            &self.handednesses
+        } else {
+            &self.handedness
+        };
+        let labelled = labels
             .iter()
             .enumerate()
             .filter_map(|(i, categories)| {
@@ -637,6 +645,12 @@ mod tests {
                 .unwrap()
                 .is_empty()
         );
+        // Current JavaScript results carry the labels under both names.
+        let both = two.replace(
+            r#""handednesses": ["#,
+            r#""handedness": [[{"categoryName": "Right", "score": 0.9}], [{"categoryName": "Left", "score": 0.9}]], "handednesses": ["#,
+        );
+        assert_eq!(resolved(&both, Handedness::Right, false).unwrap(), right);
         // Python's names.
         let python = two
             .replace("\"landmarks\"", "\"hand_landmarks\"")

@@ -209,9 +209,10 @@ pub struct MediaPipeResultDoc {
     landmarks: Vec<Vec<BTreeMap<String, f64>>>,
     /// Per hand, 21 `{x, y, z}` in metres (not used).
     world_landmarks: Option<Vec<Vec<BTreeMap<String, f64>>>>,
-    /// Per hand, its categories `{categoryName, score, index?, displayName?}`
-    /// (also accepted as `handednesses`).
+    /// Per hand, its categories `{categoryName, score, index?, displayName?}`.
     handedness: Option<Vec<Vec<BTreeMap<String, Value>>>>,
+    /// The older name of `handedness`, read when that is absent.
+    handednesses: Option<Vec<Vec<BTreeMap<String, Value>>>>,
 }
 
 /// A frame of marker candidates.
