@@ -376,7 +376,7 @@ pub enum Shaped<'a> {
 }
 
 /// `d` in `layout` (a recording layout gives the native descriptor: see
-/// [`write_bvh`] and [`write_csv`]).
+/// [`write_recording`]).
 pub fn shape<'a>(d: &'a Descriptor, layout: Layout, camera: &Camera) -> Shaped<'a> {
     match layout {
         Layout::Webxr => Shaped::Webxr(webxr(d)),
@@ -447,7 +447,7 @@ pub fn openxr(d: &Descriptor) -> XrHand<OpenXrJoint> {
 }
 
 /// MediaPipe's name of a hand.
-pub fn mediapipe_side(handedness: Handedness) -> &'static str {
+fn mediapipe_side(handedness: Handedness) -> &'static str {
     match handedness {
         Handedness::Right => "Right",
         Handedness::Left => "Left",
@@ -638,47 +638,22 @@ fn bvh_frame(rest_frames: &[Rotation3<f64>; NUM_JOINTS], d: &Descriptor, out: &m
     out.push('\n');
 }
 
-/// A recording as BVH: one hierarchy rooted at the wrist with a JOINT per
-/// model joint and End Sites at the tips, offsets in metres from `hand`
-/// held flat, and per frame the wrist's position and every joint's
-/// rotation in the camera's XR frame (y up). Channels are `Zrotation
-/// Yrotation Xrotation` (R = Rz·Ry·Rx, degrees); the frame time is the
-/// median step of the timestamps.
-pub fn write_bvh(hand: &HandGeometry, descriptors: &[Descriptor]) -> String {
-    write_with(Layout::Bvh, &Camera::vga(), hand, descriptors)
-}
-
-/// A recording as CSV: [`csv_header`], then one row per descriptor.
-pub fn write_csv(descriptors: &[Descriptor]) -> String {
-    let hand = HandGeometry::default();
-    write_with(Layout::Csv, &Camera::vga(), &hand, descriptors)
-}
-
 /// A recording's descriptors in `layout`: JSON Lines (one descriptor a
-/// line), or one BVH or CSV document. `camera` and `hand` are the
-/// recording's (the hand as the tracker ended with it).
+/// line), or one BVH or CSV document (see [`RecordingWriter`]). `camera` and
+/// `hand` are the recording's (the hand as the tracker ended with it).
 pub fn write_recording(
     descriptors: &[Descriptor],
     layout: Layout,
     camera: &Camera,
     hand: &HandGeometry,
 ) -> Vec<u8> {
-    write_with(layout, camera, hand, descriptors).into_bytes()
-}
-
-fn write_with(
-    layout: Layout,
-    camera: &Camera,
-    hand: &HandGeometry,
-    descriptors: &[Descriptor],
-) -> String {
     let times: Vec<f64> = descriptors.iter().map(|d| d.t).collect();
     let writer = RecordingWriter::new(layout, camera, hand, &times);
     let mut out = writer.header();
     for d in descriptors {
         writer.frame(d, &mut out);
     }
-    out
+    out.into_bytes()
 }
 
 /// The median step between timestamps (1/30 s for fewer than two).

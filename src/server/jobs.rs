@@ -163,28 +163,16 @@ impl Job {
         let file = File::open(&self.path)
             .map_err(|e| ApiError::Internal(format!("job {} results: {e}", self.id)))?;
         let from = from.unwrap_or(0);
-        if layout == Layout::Native && from == 0 && hand.is_some() {
+        if layout == Layout::Native && from == 0 {
             let whole = tokio::io::AsyncReadExt::take(tokio::fs::File::from_std(file), written);
             let stream = tokio_util::io::ReaderStream::new(whole);
             return Ok((layout.media_type(), Body::from_stream(stream)));
         }
+        // Only BVH uses the hand, and it is there: BVH waits for the end.
+        let writer = (layout != Layout::Native).then(|| {
+            RecordingWriter::new(layout, &self.camera, &hand.unwrap_or_default(), &self.times)
+        });
         let file = std::io::Read::take(file, written);
-        let writer = match (layout, hand) {
-            (Layout::Native, _) => None,
-            (_, Some(hand)) => Some(RecordingWriter::new(
-                layout,
-                &self.camera,
-                &hand,
-                &self.times,
-            )),
-            // Per-frame layouts need no hand.
-            (_, None) => Some(RecordingWriter::new(
-                layout,
-                &self.camera,
-                &HandGeometry::default(),
-                &self.times,
-            )),
-        };
         Ok((layout.media_type(), convert_streaming(file, from, writer)))
     }
 

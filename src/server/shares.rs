@@ -94,7 +94,8 @@ impl Shares {
     }
 
     /// Places `client` holds now.
-    pub fn held_by(&self, client: &Client) -> usize {
+    #[cfg(test)]
+    fn held_by(&self, client: &Client) -> usize {
         let held = self.held.lock().unwrap_or_else(|e| e.into_inner());
         held.get(client).copied().unwrap_or(0)
     }

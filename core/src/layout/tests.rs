@@ -325,7 +325,13 @@ fn bvh_positions(text: &str) -> Vec<Vec<Vector3<f64>>> {
 fn bvh_forward_kinematics_reproduces_the_descriptors_joints() {
     for handedness in [Handedness::Right, Handedness::Left] {
         let (hand, _, descriptors) = tracked(handedness, 20);
-        let text = write_bvh(&hand, &descriptors);
+        let text = String::from_utf8(write_recording(
+            &descriptors,
+            Layout::Bvh,
+            &Camera::vga(),
+            &hand,
+        ))
+        .unwrap();
         assert!(
             text.contains("Frames: 20\nFrame Time: 0.033333\n"),
             "{text}"
@@ -349,8 +355,9 @@ fn bvh_forward_kinematics_reproduces_the_descriptors_joints() {
 
 #[test]
 fn csv_rows_have_a_value_for_every_documented_column() {
-    let (_, _, descriptors) = tracked(Handedness::Right, 3);
-    let text = write_csv(&descriptors);
+    let (hand, camera, descriptors) = tracked(Handedness::Right, 3);
+    let text =
+        String::from_utf8(write_recording(&descriptors, Layout::Csv, &camera, &hand)).unwrap();
     let rows: Vec<Vec<&str>> = text.lines().map(|l| l.split(',').collect()).collect();
     assert_eq!(rows.len(), 4);
     let header = &rows[0];

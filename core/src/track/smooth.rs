@@ -319,7 +319,7 @@ pub fn smooth_depth(tracker: &Tracker, descriptors: &mut [Descriptor]) {
         let shift = centroid(d) * ((z - depth).clamp(-limit, limit) / depth);
         let mut pose = d.params.to_pose();
         pose.position += shift;
-        set_pose(tracker, d, &pose);
+        d.set_pose(tracker.hand(), tracker.camera(), &pose);
     }
 }
 
@@ -351,14 +351,10 @@ pub fn smooth_angles(tracker: &Tracker, descriptors: &mut [Descriptor]) {
     }
     for (d, pose) in descriptors.iter_mut().zip(&poses) {
         if d.quality.angle_sd.is_some() {
-            set_pose(tracker, d, pose);
+            // Its velocities stay the tracker's.
+            d.set_pose(tracker.hand(), tracker.camera(), pose);
         }
     }
-}
-
-/// Gives a descriptor a steadied pose; its velocities stay the tracker's.
-fn set_pose(tracker: &Tracker, d: &mut Descriptor, pose: &Pose) {
-    d.set_pose(tracker.hand(), tracker.camera(), pose);
 }
 
 /// Mean of the 21 joints, camera frame.
