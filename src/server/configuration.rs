@@ -135,6 +135,28 @@ pub struct ServerConfig {
     /// Time given on shutdown to finish in-flight frames and close sockets.
     #[arg(long, env = "GLOVETRACK_SHUTDOWN_GRACE_MS", default_value_t = 5_000)]
     pub shutdown_grace_ms: u64,
+    /// A shared store, `redis://host:port/db`: sessions snapshot into it
+    /// and any replica with the same store can take them over. Without it
+    /// everything lives in this process.
+    #[arg(long, env = "GLOVETRACK_STORE", value_name = "URL")]
+    pub store: Option<String>,
+    /// This replica's name in the store's leases (default: host name,
+    /// process id and a random suffix). Must differ between replicas.
+    #[arg(long, env = "GLOVETRACK_REPLICA")]
+    pub replica: Option<String>,
+    /// Lifetime of a session's lease in the store: how long a replica that
+    /// died keeps its sessions before another may take them. Renewed every
+    /// third of it.
+    #[arg(long, env = "GLOVETRACK_LEASE_MS", default_value_t = 3_000)]
+    pub lease_ms: u64,
+    /// A session's snapshot is written after every this many frames; a
+    /// replica that dies loses at most these frames of each session, plus
+    /// the writes in flight.
+    #[arg(long, env = "GLOVETRACK_SNAPSHOT_EVERY", default_value_t = 1)]
+    pub snapshot_every: u64,
+    /// Longest wait for one answer from the store.
+    #[arg(long, env = "GLOVETRACK_STORE_TIMEOUT_MS", default_value_t = 1_000)]
+    pub store_timeout_ms: u64,
     /// Log as JSON lines instead of text.
     #[arg(long, env = "GLOVETRACK_LOG_JSON")]
     pub log_json: bool,
@@ -188,6 +210,25 @@ impl ServerConfig {
             max_result_bytes: self.max_job_result_bytes,
             dir: self.job_dir.clone().unwrap_or_else(std::env::temp_dir),
         }
+    }
+
+    /// How to reach the shared store, if one is configured.
+    pub fn store_config(&self) -> Option<crate::server::store::StoreConfig> {
+        let url = self.store.clone()?;
+        let replica = self.replica.clone().unwrap_or_else(|| {
+            let host = std::fs::read_to_string("/etc/hostname")
+                .map(|h| h.trim().to_string())
+                .unwrap_or_else(|_| "replica".into());
+            let suffix = uuid::Uuid::new_v4().simple().to_string();
+            format!("{host}-{}-{}", std::process::id(), &suffix[..8])
+        });
+        Some(crate::server::store::StoreConfig {
+            url,
+            replica,
+            lease: Duration::from_millis(self.lease_ms.max(30)),
+            idle: self.session_idle(),
+            timeout: Duration::from_millis(self.store_timeout_ms.max(1)),
+        })
     }
 
     pub fn session_idle(&self) -> Duration {

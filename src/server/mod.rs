@@ -38,6 +38,7 @@ mod routes;
 pub mod schemas;
 pub mod sessions;
 pub mod shares;
+pub mod store;
 pub mod stream;
 pub mod telemetry;
 pub mod workers;
@@ -47,7 +48,9 @@ pub use configuration::ServerConfig;
 use access::{TokenFileError, Tokens};
 use jobs::JobRegistry;
 use sessions::SessionRegistry;
+use sessions::Session;
 use shares::Shares;
+use store::Store;
 use workers::WorkerPool;
 
 /// Everything the handlers share.
@@ -80,8 +83,17 @@ pub struct ClientShares {
 pub type AppState = Arc<App>;
 
 impl App {
-    /// State for `config`: reads the token file, starts the fitting threads.
+    /// State for `config` without a shared store: reads the token file,
+    /// starts the fitting threads.
     pub fn new(config: ServerConfig) -> Result<AppState, TokenFileError> {
+        App::with_store(config, None)
+    }
+
+    /// State for `config` whose sessions snapshot into `store`.
+    pub fn with_store(
+        config: ServerConfig,
+        store: Option<Arc<Store>>,
+    ) -> Result<AppState, TokenFileError> {
         let tokens = config.token_file.as_deref().map(Tokens::load).transpose()?;
         if let Some(n) = tokens.as_ref().map(Tokens::not_for_subprotocols)
             && n > 0
@@ -98,6 +110,7 @@ impl App {
                 config.max_sessions,
                 config.session_queue_depth,
                 config.session_tracker(),
+                store.map(|s| (s, config.snapshot_every)),
             ),
             jobs: JobRegistry::new(config.job_limits()),
             pool,
@@ -128,15 +141,67 @@ impl App {
         metrics::gauge!("glovetrack_queue_depth").set(self.pool.pending() as f64);
     }
 
-    /// Removes idle sessions and expired jobs.
-    fn expire(&self) {
+    /// Removes idle sessions (here and in the store) and expired jobs.
+    async fn expire(&self) {
         let sessions = self.sessions.expire(self.config.session_idle());
         let jobs = self.jobs.expire(self.config.job_retention());
-        if sessions + jobs > 0 {
-            tracing::info!(sessions, jobs, "expired");
+        if !sessions.is_empty() || jobs > 0 {
+            tracing::info!(sessions = sessions.len(), jobs, "expired");
+        }
+        if let Some(store) = self.sessions.store() {
+            for id in &sessions {
+                let _ = store.delete(id).await;
+            }
         }
         self.metrics.run_upkeep();
     }
+
+    /// The session `id`, held here or taken over from the store; a session
+    /// taken over counts in `client`'s share.
+    pub async fn find_session(
+        &self,
+        id: &str,
+        client: &shares::Client,
+    ) -> Result<Arc<Session>, error::ApiError> {
+        self.sessions
+            .find(id, &self.pool, || self.shares.sessions.take(client))
+            .await
+    }
+}
+
+/// Writes staged snapshots as they come and renews the leases, dropping
+/// the sessions another replica took.
+async fn keep_store(state: AppState, store: Arc<Store>) {
+    let writes = async {
+        loop {
+            let lost = store.write_pending().await;
+            state.sessions.moved(&lost);
+        }
+    };
+    let renewals = async {
+        let mut tick = tokio::time::interval(store.config.lease / 3);
+        tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        loop {
+            tick.tick().await;
+            match store.renew(&state.sessions.ids()).await {
+                Ok(lost) => state.sessions.moved(&lost),
+                Err(e) => tracing::warn!(error = %e, "the leases were not renewed"),
+            }
+        }
+    };
+    tokio::join!(writes, renewals);
+}
+
+/// On shutdown with a store: writes the last snapshots and lets go of the
+/// leases, so other replicas take the sessions over at once.
+async fn hand_over(state: &AppState, store: &Store) {
+    let lost = store.flush().await;
+    state.sessions.moved(&lost);
+    let ids = state.sessions.ids();
+    for id in &ids {
+        let _ = store.release(id).await;
+    }
+    tracing::info!(sessions = ids.len(), "handed the sessions over");
 }
 
 /// The router with every route, the docs and the tower layers (tracing,
@@ -199,6 +264,10 @@ pub async fn serve(
     );
     let http_tasks = TaskTracker::new();
     let janitor = tokio::spawn(expire_regularly(state.clone()));
+    let keeper = state
+        .sessions
+        .store()
+        .map(|store| tokio::spawn(keep_store(state.clone(), store.clone())));
     tokio::pin!(shutdown);
     loop {
         let permit = tokio::select! {
@@ -261,6 +330,12 @@ pub async fn serve(
     })
     .await;
     janitor.abort();
+    if let Some(keeper) = keeper {
+        keeper.abort();
+    }
+    if let Some(store) = state.sessions.store() {
+        hand_over(&state, store).await;
+    }
     let pool = state.pool.clone();
     let _ = tokio::task::spawn_blocking(move || pool.shutdown()).await;
 }
@@ -269,7 +344,7 @@ async fn expire_regularly(state: AppState) {
     let mut tick = tokio::time::interval(Duration::from_secs(1));
     loop {
         tick.tick().await;
-        state.expire();
+        state.expire().await;
     }
 }
 
@@ -278,6 +353,8 @@ async fn expire_regularly(state: AppState) {
 pub enum StartError {
     #[error(transparent)]
     Tokens(#[from] TokenFileError),
+    #[error("--store: {0}")]
+    Store(#[from] store::StoreError),
     #[error("cannot serve on {addr}: {source}")]
     Bind {
         addr: std::net::SocketAddr,
@@ -290,11 +367,16 @@ pub enum StartError {
 pub async fn run(config: ServerConfig) -> Result<(), StartError> {
     telemetry::init_logging(config.log_json);
     let addr = config.addr;
-    let state = App::new(config)?;
+    let store = match config.store_config() {
+        Some(store) => Some(Store::connect(store).await?),
+        None => None,
+    };
+    let state = App::with_store(config, store)?;
     let bind = |source| StartError::Bind { addr, source };
     let listener = TcpListener::bind(addr).await.map_err(bind)?;
     let local = listener.local_addr().map_err(bind)?;
-    tracing::info!(addr = %local, workers = state.config.worker_threads(), tokens = state.tokens.is_some(), "listening");
+    tracing::info!(addr = %local, workers = state.config.worker_threads(), tokens = state.tokens.is_some(),
+        replica = state.sessions.store().map(|s| s.config.replica.as_str()), "listening");
     serve(listener, state, shutdown_signal()).await;
     Ok(())
 }

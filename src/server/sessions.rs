@@ -17,6 +17,7 @@ use serde::{Deserialize, Serialize};
 use super::error::ApiError;
 use super::images::{self, ImageFrame, OwnedImage};
 use super::shares::Share;
+use super::store::{Snapshot, SnapshotOf, Store, StoreError};
 use super::workers::{Lane, Overflow, SubmitError, WorkerPool};
 
 /// What a session is created from: `{camera, hand?, glove?}`.
@@ -84,6 +85,30 @@ pub struct Session {
     pub removed: tokio_util::sync::CancellationToken,
     /// The creator's place among its share of sessions, while the session lives.
     _share: Share,
+    /// Where the session's snapshots go, when the service has a shared store.
+    store: Option<Arc<Store>>,
+    /// A snapshot is staged after every this many frames.
+    snapshot_every: u64,
+    /// Set when this replica carried the session on from a snapshot.
+    pub resumed: Option<Resumed>,
+    /// Set when another replica took the session over: its streams close
+    /// with 1012 so that their clients reconnect to the new owner.
+    pub moved: std::sync::atomic::AtomicBool,
+}
+
+/// Where a session taken over from a snapshot was left.
+#[derive(Clone, Debug, Serialize, utoipa::ToSchema)]
+pub struct Resumed {
+    /// The replica that wrote the snapshot.
+    pub replica: String,
+    /// When the snapshot was written, Unix seconds.
+    pub saved_at: f64,
+    /// How old the snapshot was when this replica took the session, ms.
+    pub age_ms: f64,
+    /// Frames the snapshot includes; frames sent after them are the gap.
+    pub frames: u64,
+    /// Timestamp of the last frame the snapshot includes.
+    pub last_t: Option<f64>,
 }
 
 #[derive(Default)]
@@ -145,6 +170,7 @@ impl Session {
         tracker: TrackerConfig,
         lane: Arc<Lane>,
         share: Share,
+        store: Option<(Arc<Store>, u64)>,
     ) -> Result<Session, ApiError> {
         settings
             .camera
@@ -173,7 +199,58 @@ impl Session {
             streams: AtomicUsize::new(0),
             removed: tokio_util::sync::CancellationToken::new(),
             _share: share,
+            snapshot_every: store.as_ref().map_or(1, |(_, every)| (*every).max(1)),
+            store: store.map(|(store, _)| store),
+            resumed: None,
+            moved: std::sync::atomic::AtomicBool::new(false),
         })
+    }
+
+    /// The session's state as a snapshot for the store.
+    fn snapshot(&self, tracker: &Tracker, progress: &Progress) -> Option<Vec<u8>> {
+        let store = self.store.as_ref()?;
+        let encoded = SnapshotOf {
+            settings: &self.settings,
+            tracker,
+            // Frames queued but not yet fitted are not in it.
+            last_t: progress.last_descriptor.as_ref().map(|d| d.t),
+            last_descriptor: progress.last_descriptor.as_ref(),
+            replica: &store.config.replica,
+        }
+        .encode();
+        match encoded {
+            Ok(bytes) => Some(bytes),
+            Err(e) => {
+                tracing::warn!(session = %self.id, error = %e, "the session cannot be snapshotted");
+                None
+            }
+        }
+    }
+
+    /// Stages a snapshot every `snapshot_every` frames.
+    fn stage_snapshot(&self, tracker: &Tracker, progress: &Progress) {
+        if let Some(store) = &self.store
+            && tracker.frames() % self.snapshot_every == 0
+            && let Some(bytes) = self.snapshot(tracker, progress)
+        {
+            store.stage(&self.id, bytes);
+        }
+    }
+
+    /// Carries a session on from its snapshot.
+    fn restore(&mut self, snapshot: Snapshot) {
+        let now = super::store::unix_now();
+        self.resumed = Some(Resumed {
+            replica: snapshot.replica,
+            saved_at: snapshot.saved_at,
+            age_ms: ((now - snapshot.saved_at) * 1e3).max(0.0),
+            frames: snapshot.tracker.frames(),
+            last_t: snapshot.last_t,
+        });
+        *self.tracker.get_mut().unwrap_or_else(|e| e.into_inner()) = snapshot.tracker;
+        let progress = self.progress.get_mut().unwrap_or_else(|e| e.into_inner());
+        progress.last_t = snapshot.last_t;
+        progress.last_descriptor = snapshot.last_descriptor;
     }
 
     /// Queues the fit of one frame (and the detection of its markers when it
@@ -207,15 +284,20 @@ impl Session {
             .and_then(|observations| {
                 fit_frame(&mut lock(&session.tracker), t, &observations, source)
             });
+            let tracker = lock(&session.tracker);
             let mut progress = lock(&session.progress);
             match &result {
-                Ok(d) => progress.last_descriptor = Some(d.clone()),
+                Ok(d) => {
+                    progress.last_descriptor = Some(d.clone());
+                    // Staged before the answer goes out.
+                    session.stage_snapshot(&tracker, &progress);
+                }
                 // A frame that came to nothing does not move the clock,
                 // unless a later one has already been taken.
                 Err(_) if progress.last_t == Some(t) => progress.last_t = before,
                 Err(_) => {}
             }
-            drop(progress);
+            drop((progress, tracker));
             deliver(result);
         });
         let dropped = self.lane.submit(work, overflow).map_err(|e| match e {
@@ -368,33 +450,44 @@ pub struct SessionRegistry {
     queue_depth: usize,
     /// Tuning of every session's tracker.
     tracker: TrackerConfig,
+    /// The shared store and how many frames go between snapshots.
+    store: Option<(Arc<Store>, u64)>,
+    /// One lock per session being taken over, so that two requests for it
+    /// do not restore it twice.
+    restoring: Mutex<HashMap<String, Arc<tokio::sync::Mutex<()>>>>,
+}
+
+/// Why a session left this replica.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Departure {
+    /// Deleted, or expired.
+    Removed,
+    /// Another replica holds it now.
+    Moved,
 }
 
 impl SessionRegistry {
-    pub fn new(max: usize, queue_depth: usize, tracker: TrackerConfig) -> SessionRegistry {
+    pub fn new(
+        max: usize,
+        queue_depth: usize,
+        tracker: TrackerConfig,
+        store: Option<(Arc<Store>, u64)>,
+    ) -> SessionRegistry {
         SessionRegistry {
             sessions: Mutex::new(HashMap::new()),
             max,
             queue_depth,
             tracker,
+            store,
+            restoring: Mutex::new(HashMap::new()),
         }
     }
 
-    /// Creates a session; 422 for bad settings, 503 at the cap.
-    pub fn create(
-        &self,
-        settings: SessionSettings,
-        pool: &WorkerPool,
-        share: Share,
-    ) -> Result<Arc<Session>, ApiError> {
-        let id = uuid::Uuid::new_v4().simple().to_string();
-        let session = Arc::new(Session::new(
-            id.clone(),
-            settings,
-            self.tracker.clone(),
-            pool.lane(self.queue_depth),
-            share,
-        )?);
+    pub fn store(&self) -> Option<&Arc<Store>> {
+        self.store.as_ref().map(|(store, _)| store)
+    }
+
+    fn insert(&self, session: Arc<Session>) -> Result<Arc<Session>, ApiError> {
         let mut sessions = lock(&self.sessions);
         if sessions.len() >= self.max {
             return Err(ApiError::Unavailable(format!(
@@ -402,8 +495,39 @@ impl SessionRegistry {
                 self.max
             )));
         }
-        sessions.insert(id, session.clone());
+        sessions.insert(session.id.clone(), session.clone());
         metrics::gauge!("glovetrack_sessions").set(sessions.len() as f64);
+        Ok(session)
+    }
+
+    /// Creates a session; 422 for bad settings, 503 at the cap. With a
+    /// store, its first snapshot (and so its lease) is written before the
+    /// answer, so any replica can find it.
+    pub async fn create(
+        &self,
+        settings: SessionSettings,
+        pool: &WorkerPool,
+        share: Share,
+    ) -> Result<Arc<Session>, ApiError> {
+        let id = uuid::Uuid::new_v4().simple().to_string();
+        let session = self.insert(Arc::new(Session::new(
+            id.clone(),
+            settings,
+            self.tracker.clone(),
+            pool.lane(self.queue_depth),
+            share,
+            self.store.clone(),
+        )?))?;
+        if let Some(store) = self.store() {
+            let first = session.snapshot(&lock(&session.tracker), &lock(&session.progress));
+            if let Some(bytes) = first
+                && let Err(e) = store.save(&id, &bytes).await
+            {
+                // The session works here; it cannot move until a save succeeds.
+                tracing::warn!(session = %id, error = %e, "the new session's snapshot was not written");
+                store.stage(&id, bytes);
+            }
+        }
         Ok(session)
     }
 
@@ -413,26 +537,141 @@ impl SessionRegistry {
         session.ok_or_else(|| ApiError::NotFound(format!("no session {id:?}")))
     }
 
-    /// Removes a session and its pending frames, or 404.
-    pub fn remove(&self, id: &str) -> Result<(), ApiError> {
+    /// The session with this id: held here, or taken over from the store
+    /// (waiting out a dead owner's lease). 404 if neither has it.
+    pub async fn find(
+        &self,
+        id: &str,
+        pool: &WorkerPool,
+        share: impl FnOnce() -> Result<Share, ApiError>,
+    ) -> Result<Arc<Session>, ApiError> {
+        if let Ok(session) = self.get(id) {
+            return Ok(session);
+        }
+        let Some(store) = self.store() else {
+            return self.get(id);
+        };
+        let gate = lock(&self.restoring)
+            .entry(id.to_string())
+            .or_default()
+            .clone();
+        let _restoring = gate.lock().await;
+        let found = self.take_over(store, id, pool, share).await;
+        lock(&self.restoring).remove(id);
+        found
+    }
+
+    async fn take_over(
+        &self,
+        store: &Store,
+        id: &str,
+        pool: &WorkerPool,
+        share: impl FnOnce() -> Result<Share, ApiError>,
+    ) -> Result<Arc<Session>, ApiError> {
+        // Another request may have taken it over while this one waited.
+        if let Ok(session) = self.get(id) {
+            return Ok(session);
+        }
+        let snapshot = match store.take_over(id).await {
+            Ok(Some(snapshot)) => snapshot,
+            Ok(None) => return Err(ApiError::NotFound(format!("no session {id:?}"))),
+            Err(e @ StoreError::Held(..)) => {
+                return Err(ApiError::Unavailable(format!("{e}; try again later")));
+            }
+            Err(e) => return Err(ApiError::Unavailable(e.to_string())),
+        };
+        let restored = self.restored(id, snapshot, pool, share()?);
+        if restored.is_err() {
+            let _ = store.release(id).await;
+        }
+        restored
+    }
+
+    /// A session carried on from its snapshot, added here. Not async: the
+    /// session is large and is built in place on the heap.
+    fn restored(
+        &self,
+        id: &str,
+        snapshot: Box<Snapshot>,
+        pool: &WorkerPool,
+        share: Share,
+    ) -> Result<Arc<Session>, ApiError> {
+        let mut session = Box::new(Session::new(
+            id.to_string(),
+            snapshot.settings.clone(),
+            self.tracker.clone(),
+            pool.lane(self.queue_depth),
+            share,
+            self.store.clone(),
+        )?);
+        session.restore(*snapshot);
+        tracing::info!(session = %id, from = ?session.resumed.as_ref().map(|r| &r.replica), "took the session over");
+        self.insert(Arc::from(session))
+    }
+
+    /// Takes a session off this replica (its pending frames dropped, its
+    /// streams closed); `None` if it is not here.
+    fn depart(&self, id: &str, why: Departure) -> Option<Arc<Session>> {
         let mut sessions = lock(&self.sessions);
-        let session = sessions
-            .remove(id)
-            .ok_or_else(|| ApiError::NotFound(format!("no session {id:?}")))?;
+        let session = sessions.remove(id)?;
         metrics::gauge!("glovetrack_sessions").set(sessions.len() as f64);
         drop(sessions);
         session.lane.clear();
+        if why == Departure::Moved {
+            session.moved.store(true, Ordering::Relaxed);
+        }
         session.removed.cancel();
-        Ok(())
+        Some(session)
     }
 
-    /// Removes sessions idle for longer than `idle` with no stream attached.
-    pub fn expire(&self, idle: Duration) -> usize {
+    /// Deletes a session, here and in the store; 404 if neither has it.
+    pub async fn remove(&self, id: &str) -> Result<(), ApiError> {
+        let here = self.depart(id, Departure::Removed).is_some();
+        let Some(store) = self.store() else {
+            return if here {
+                Ok(())
+            } else {
+                Err(ApiError::NotFound(format!("no session {id:?}")))
+            };
+        };
+        let stored = store.exists(id).await.unwrap_or(false);
+        if !here && !stored {
+            return Err(ApiError::NotFound(format!("no session {id:?}")));
+        }
+        store
+            .delete(id)
+            .await
+            .map_err(|e| ApiError::Unavailable(e.to_string()))
+    }
+
+    /// Drops sessions another replica now holds.
+    pub fn moved(&self, ids: &[String]) {
+        for id in ids {
+            if self.depart(id, Departure::Moved).is_some() {
+                tracing::info!(session = %id, "another replica holds the session now");
+            }
+        }
+    }
+
+    /// Ids of the sessions held here.
+    pub fn ids(&self) -> Vec<String> {
+        lock(&self.sessions).keys().cloned().collect()
+    }
+
+    /// Removes sessions idle for longer than `idle` with no stream
+    /// attached; returns their ids (for the store to forget).
+    pub fn expire(&self, idle: Duration) -> Vec<String> {
         let mut sessions = lock(&self.sessions);
-        let before = sessions.len();
-        sessions.retain(|_, s| s.streams() > 0 || s.idle_for() < idle);
+        let mut gone = Vec::new();
+        sessions.retain(|id, s| {
+            let keep = s.streams() > 0 || s.idle_for() < idle;
+            if !keep {
+                gone.push(id.clone());
+            }
+            keep
+        });
         metrics::gauge!("glovetrack_sessions").set(sessions.len() as f64);
-        before - sessions.len()
+        gone
     }
 
     pub fn len(&self) -> usize {

@@ -6,7 +6,8 @@
 //!   reconnects resumes where it was) and the stream's limits.
 //! * Each text message is one frame as JSON (`{t, markers}`); each binary
 //!   message one image (PNG, JPEG or raw RGBA, see [`super::images`]). Every
-//!   message gets a sequence number `seq`, counted from 0 on each connection.
+//!   message gets a sequence number `seq`, counted from `?seq=` (default
+//!   0) on each connection, so a client that reconnects may go on counting.
 //! * For each frame the server sends one `descriptor` message, in order: the
 //!   descriptor's fields plus `type`, `seq`, `received_at` and `sent_at`
 //!   (Unix seconds) and `dropped`, the number of frames dropped since the
@@ -22,8 +23,8 @@
 //!   `missed_pings` intervals, or a write stuck past `ws_write_timeout_ms`,
 //!   is disconnected. Close codes: 1000 normal, 1001 server shutting down
 //!   (after in-flight frames are answered), 1002 protocol error, 1007
-//!   invalid UTF-8, 1008 dead peer, 1009 message too big, 4404 session
-//!   deleted.
+//!   invalid UTF-8, 1008 dead peer, 1009 message too big, 1012 the
+//!   session moved to another replica (reconnect), 4404 session deleted.
 //! * A client may offer the subprotocol `glovetrack`, which the server then
 //!   selects. With `--token-file`, a browser (which cannot set headers on a
 //!   WebSocket) offers `bearer.TOKEN` beside it ([`super::access`]).
@@ -51,7 +52,7 @@ use super::error::{ApiError, Problem};
 use super::extract::parse_json;
 use super::images::OwnedImage;
 use super::schemas::LayoutDoc;
-use super::sessions::{FrameInput, FrameSource, Session};
+use super::sessions::{FrameInput, FrameSource, Resumed, Session};
 use super::workers::Overflow;
 
 /// Name of the stream protocol, sent in `hello`.
@@ -68,7 +69,7 @@ const CLOSE_TIMEOUT: Duration = Duration::from_secs(5);
 /// The first message of every stream.
 #[derive(Debug, Serialize, ToSchema)]
 #[schema(example = json!({"type": "hello", "protocol": "glovetrack.stream", "version": 1,
-    "session": "5f0c9a3e2b7d4e1f8a6b3c2d1e0f9a8b", "frames": 0, "layout": "native",
+    "session": "5f0c9a3e2b7d4e1f8a6b3c2d1e0f9a8b", "frames": 0, "first_seq": 0, "layout": "native",
     "limits": {"max_message_bytes": 4194304, "queue_depth": 8, "outbox_depth": 16, "ping_interval_ms": 10000}}))]
 pub struct Hello {
     /// Always `hello`.
@@ -82,6 +83,15 @@ pub struct Hello {
     /// Frame index of the session's last descriptor, if any.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub last_frame: Option<u64>,
+    /// The `seq` of this connection's first message (`?seq=`, default 0).
+    pub first_seq: u64,
+    /// The replica serving the stream, when the service has a shared store.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub replica: Option<String>,
+    /// Set when this replica carried the session on from another's
+    /// snapshot: frames sent after `resumed.frames` were lost.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub resumed: Option<Resumed>,
     /// The layout of this stream's descriptor messages.
     #[schema(value_type = LayoutDoc)]
     pub layout: Layout,
@@ -258,7 +268,13 @@ fn close_message(code: u16, reason: &'static str) -> Message {
 }
 
 /// Runs an upgraded stream until the peer leaves, is found dead, or the service stops.
-pub async fn serve_stream(socket: WebSocket, session: Arc<Session>, layout: Layout, app: AppState) {
+pub async fn serve_stream(
+    socket: WebSocket,
+    session: Arc<Session>,
+    layout: Layout,
+    first_seq: u64,
+    app: AppState,
+) {
     let _attached = session.attach();
     let conn = Arc::new(Connection {
         outbox: Mutex::new(VecDeque::new()),
@@ -281,6 +297,9 @@ pub async fn serve_stream(socket: WebSocket, session: Arc<Session>, layout: Layo
         session: session.id.clone(),
         frames: session.frames(),
         last_frame: session.last_descriptor().map(|d| d.frame),
+        first_seq,
+        replica: app.sessions.store().map(|s| s.config.replica.clone()),
+        resumed: session.resumed.clone(),
         layout,
         limits: StreamLimits {
             max_message_bytes: app.config.ws_message_limit,
@@ -297,7 +316,7 @@ pub async fn serve_stream(socket: WebSocket, session: Arc<Session>, layout: Layo
         hello,
         app.clone(),
     ));
-    let mut seq = 0u64;
+    let mut seq = first_seq;
     let mut closing = false;
     loop {
         let next = tokio::select! {
@@ -306,7 +325,12 @@ pub async fn serve_stream(socket: WebSocket, session: Arc<Session>, layout: Layo
             _ = app.shutdown.cancelled(), if !closing => { closing = true; continue }
             _ = session.removed.cancelled(), if !closing => {
                 closing = true;
-                let _ = control.try_send(close_message(SESSION_DELETED, "session deleted"));
+                let close = if session.moved.load(Ordering::Relaxed) {
+                    close_message(close_code::RESTART, "the session moved to another replica; reconnect")
+                } else {
+                    close_message(SESSION_DELETED, "session deleted")
+                };
+                let _ = control.try_send(close);
                 continue
             }
         };

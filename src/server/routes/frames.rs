@@ -15,6 +15,7 @@ use crate::server::extract::{is_json, media_type, parse_json, read_body};
 use crate::server::images::OwnedImage;
 use crate::server::schemas::{FrameDoc, LayoutDoc, ShapedDoc};
 use crate::server::sessions::FrameSource;
+use crate::server::shares::Client;
 use crate::server::workers::Overflow;
 
 /// Query of an image frame.
@@ -51,11 +52,12 @@ pub struct FrameQuery {
             headers(("Retry-After" = u32, description = "Seconds to wait")))))]
 pub async fn post_frame(
     State(app): State<AppState>,
+    client: Client,
     Path(id): Path<String>,
     Query(query): Query<FrameQuery>,
     request: Request,
 ) -> Result<Response, ApiError> {
-    let session = app.sessions.get(&id)?;
+    let session = app.find_session(&id, &client).await?;
     let layout = session.layout(query.layout)?;
     let json = is_json(request.headers());
     let media = media_type(request.headers());

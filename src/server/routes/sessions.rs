@@ -14,7 +14,7 @@ use utoipa::{IntoParams, ToSchema};
 use crate::server::error::{ApiError, Problem};
 use crate::server::extract::ApiJson;
 use crate::server::schemas::{DescriptorDoc, LayoutDoc, SessionSettingsDoc};
-use crate::server::sessions::SessionSettings;
+use crate::server::sessions::{Resumed, SessionSettings};
 use crate::server::shares::Client;
 use crate::server::stream::{self, Hello};
 use crate::server::{AppState, access};
@@ -41,6 +41,9 @@ pub struct SessionView {
     #[schema(value_type = Option<DescriptorDoc>)]
     pub last_descriptor: Option<Descriptor>,
     pub hand: HandView,
+    /// Set when this replica carried the session on from another's snapshot.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub resumed: Option<Resumed>,
 }
 
 /// The hand as the session's tracker models it now. A hand given by length
@@ -94,7 +97,7 @@ pub async fn create_session(
     ApiError,
 > {
     let share = app.shares.sessions.take(&client)?;
-    let session = app.sessions.create(settings, &app.pool, share)?;
+    let session = app.sessions.create(settings, &app.pool, share).await?;
     let location = format!("/v1/sessions/{}", session.id);
     Ok((
         StatusCode::CREATED,
@@ -113,9 +116,10 @@ pub async fn create_session(
         (status = 404, description = "No such session", body = Problem, content_type = "application/problem+json")))]
 pub async fn get_session(
     State(app): State<AppState>,
+    client: Client,
     Path(id): Path<String>,
 ) -> Result<Json<SessionView>, ApiError> {
-    let s = app.sessions.get(&id)?;
+    let s = app.find_session(&id, &client).await?;
     Ok(Json(SessionView {
         id: s.id.clone(),
         settings: s.settings.clone(),
@@ -124,6 +128,7 @@ pub async fn get_session(
         streams: s.streams(),
         last_descriptor: s.last_descriptor(),
         hand: HandView::of(&s.hand()),
+        resumed: s.resumed.clone(),
     }))
 }
 
@@ -137,7 +142,7 @@ pub async fn delete_session(
     State(app): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<StatusCode, ApiError> {
-    app.sessions.remove(&id)?;
+    app.sessions.remove(&id).await?;
     Ok(StatusCode::NO_CONTENT)
 }
 
@@ -152,6 +157,10 @@ pub struct StreamOptions {
     /// `native`, `webxr`, `openxr` or `mediapipe`.
     #[param(value_type = Option<LayoutDoc>)]
     pub layout: Option<Layout>,
+    /// The `seq` of this connection's first message (default 0): a client
+    /// that reconnects goes on counting where it was.
+    #[serde(default)]
+    pub seq: u64,
 }
 
 /// Stream frames over a WebSocket: one descriptor message per frame, in order.
@@ -179,7 +188,7 @@ pub async fn stream_session(
     headers: HeaderMap,
     upgrade: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
 ) -> Result<Response, ApiError> {
-    let session = app.sessions.get(&id)?;
+    let session = app.find_session(&id, &client).await?;
     let layout = session.layout(options.layout)?;
     // Browsers apply no CORS to WebSockets: the origin rule is checked here.
     access::check_origin(&headers, &app.config.allowed_origins, "open a stream")?;
@@ -202,7 +211,7 @@ pub async fn stream_session(
             if options.echo {
                 stream::serve_echo(socket, app).await
             } else {
-                stream::serve_stream(socket, session, layout, app).await
+                stream::serve_stream(socket, session, layout, options.seq, app).await
             }
         })
     }))

@@ -1,0 +1,561 @@
+//! The shared store (`--store redis://…`): session snapshots under leases,
+//! so a session lives on whichever replica holds its lease and any replica
+//! can take it over from the last snapshot when its owner dies.
+//!
+//! Keys, all under `glovetrack:`:
+//! * `lease:{id}`: the owning replica's id, with a TTL of `--lease-ms`. It
+//!   is taken with `SET NX PX` semantics and renewed by every save and by
+//!   [`Store::renew`]; a dead owner's lease runs out.
+//! * `session:{id}`: the latest [`Snapshot`], with the idle TTL as its
+//!   Redis TTL, refreshed while its owner keeps it.
+//! * `gone:{id}`: a deleted session, so that its owner's late save does
+//!   not bring it back.
+//!
+//! Every write is a Lua script that checks the lease first, so a replica
+//! that lost a session can never overwrite its new owner's state.
+
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use glovetrack_core::{Descriptor, Tracker};
+use redis::aio::ConnectionManager;
+use serde::{Deserialize, Serialize};
+use tokio::sync::Notify;
+
+use super::sessions::SessionSettings;
+
+/// Version of the snapshot format; a snapshot of another version is not restored.
+pub const SNAPSHOT_VERSION: u32 = 1;
+
+const PREFIX: &str = "glovetrack:";
+
+/// How to reach the store and how long its promises last.
+#[derive(Clone, Debug)]
+pub struct StoreConfig {
+    /// `redis://host:port/db`.
+    pub url: String,
+    /// This replica's name in leases (unique among the replicas).
+    pub replica: String,
+    /// Lifetime of a lease: how long a dead owner keeps its sessions.
+    pub lease: Duration,
+    /// Lifetime of a snapshot nobody renews (the sessions' idle time).
+    pub idle: Duration,
+    /// Longest wait for one answer from the store.
+    pub timeout: Duration,
+}
+
+/// Everything a replica needs to carry a session on from where its last
+/// owner left it.
+#[derive(Debug, Serialize, Deserialize)]
+pub struct Snapshot {
+    pub version: u32,
+    pub settings: SessionSettings,
+    pub tracker: Tracker,
+    /// Timestamp of the last frame the snapshot includes.
+    pub last_t: Option<f64>,
+    pub last_descriptor: Option<Descriptor>,
+    /// The replica that wrote it.
+    pub replica: String,
+    /// When it was written, Unix seconds.
+    pub saved_at: f64,
+}
+
+/// A [`Snapshot`] of a live session, written without copying its state.
+#[derive(Serialize)]
+pub struct SnapshotOf<'a> {
+    pub settings: &'a SessionSettings,
+    pub tracker: &'a Tracker,
+    pub last_t: Option<f64>,
+    pub last_descriptor: Option<&'a Descriptor>,
+    pub replica: &'a str,
+}
+
+impl SnapshotOf<'_> {
+    pub fn encode(&self) -> Result<Vec<u8>, serde_json::Error> {
+        #[derive(Serialize)]
+        struct Versioned<'a> {
+            version: u32,
+            #[serde(flatten)]
+            state: &'a SnapshotOf<'a>,
+            saved_at: f64,
+        }
+        serde_json::to_vec(&Versioned {
+            version: SNAPSHOT_VERSION,
+            state: self,
+            saved_at: unix_now(),
+        })
+    }
+}
+
+impl Snapshot {
+    pub fn decode(bytes: &[u8]) -> Result<Snapshot, String> {
+        #[derive(Deserialize)]
+        struct Version {
+            version: u32,
+        }
+        let v: Version = serde_json::from_slice(bytes).map_err(|e| e.to_string())?;
+        if v.version != SNAPSHOT_VERSION {
+            return Err(format!(
+                "snapshot version {} (this replica reads {SNAPSHOT_VERSION})",
+                v.version
+            ));
+        }
+        serde_json::from_slice(bytes).map_err(|e| e.to_string())
+    }
+}
+
+/// Decodes on a thread of its own, boxed: the tracker is large, and its
+/// derived deserializers, unoptimised in debug builds, need more stack than
+/// a runtime thread has.
+async fn decode_off_runtime(bytes: Vec<u8>) -> Result<Box<Snapshot>, String> {
+    let (done, result) = tokio::sync::oneshot::channel();
+    std::thread::Builder::new()
+        .name("glovetrack-restore".into())
+        .stack_size(DECODE_STACK)
+        .spawn(move || {
+            let _ = done.send(Snapshot::decode(&bytes).map(Box::new));
+        })
+        .map_err(|e| format!("cannot start a thread to read it: {e}"))?;
+    result
+        .await
+        .map_err(|_| "reading it failed".to_string())?
+}
+
+const DECODE_STACK: usize = 16 << 20;
+
+pub fn unix_now() -> f64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_secs_f64())
+        .unwrap_or(0.0)
+}
+
+/// Why the store could not do what was asked.
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    #[error("the store is unreachable: {0}")]
+    Unreachable(#[from] redis::RedisError),
+    #[error("session {0:?} is held by replica {1:?}")]
+    Held(String, String),
+    #[error("the snapshot of session {0:?} cannot be read: {1}")]
+    Corrupt(String, String),
+}
+
+/// What became of a save.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Saved {
+    Kept,
+    /// Another replica holds the lease, or the session was deleted.
+    Lost,
+}
+
+/// Takes the lease if it is free or already ours.
+const CLAIM: &str = r"
+if redis.call('EXISTS', KEYS[2]) == 1 then return -1 end
+local owner = redis.call('GET', KEYS[1])
+if owner and owner ~= ARGV[1] then return owner end
+redis.call('SET', KEYS[1], ARGV[1], 'PX', ARGV[2])
+return 1";
+
+/// Writes a snapshot if we own the lease (taking it back if it is free:
+/// after the store itself restarted), renewing both TTLs.
+const SAVE: &str = r"
+if redis.call('EXISTS', KEYS[3]) == 1 then return 0 end
+local owner = redis.call('GET', KEYS[1])
+if owner and owner ~= ARGV[1] then return 0 end
+redis.call('SET', KEYS[1], ARGV[1], 'PX', ARGV[4])
+redis.call('SET', KEYS[2], ARGV[2], 'PX', ARGV[3])
+return 1";
+
+/// Renews the leases (and snapshot TTLs) we own; answers 1 or 0 per session.
+const RENEW: &str = r"
+local kept = {}
+for i = 1, #KEYS, 2 do
+  local owner = redis.call('GET', KEYS[i])
+  if owner == ARGV[1] then
+    redis.call('PEXPIRE', KEYS[i], ARGV[2])
+    redis.call('PEXPIRE', KEYS[i + 1], ARGV[3])
+    kept[#kept + 1] = 1
+  else
+    kept[#kept + 1] = 0
+  end
+end
+return kept";
+
+/// Lets go of a lease we own.
+const RELEASE: &str = r"
+if redis.call('GET', KEYS[1]) == ARGV[1] then redis.call('DEL', KEYS[1]) end
+return 1";
+
+/// Deletes a session for good.
+const DELETE: &str = r"
+redis.call('DEL', KEYS[1], KEYS[2])
+redis.call('SET', KEYS[3], '1', 'PX', ARGV[1])
+return 1";
+
+fn lease_key(id: &str) -> String {
+    format!("{PREFIX}lease:{id}")
+}
+fn session_key(id: &str) -> String {
+    format!("{PREFIX}session:{id}")
+}
+fn gone_key(id: &str) -> String {
+    format!("{PREFIX}gone:{id}")
+}
+
+/// A connection to the shared store, and the snapshots waiting to be written.
+pub struct Store {
+    conn: ConnectionManager,
+    pub config: StoreConfig,
+    scripts: Scripts,
+    reachable: AtomicBool,
+    /// The newest snapshot of each session not yet written: at most one per
+    /// session however fast frames come, so memory stays bounded.
+    pending: Mutex<HashMap<String, Vec<u8>>>,
+    wake: Notify,
+    /// Snapshots written.
+    pub written: AtomicU64,
+}
+
+struct Scripts {
+    claim: redis::Script,
+    save: redis::Script,
+    renew: redis::Script,
+    release: redis::Script,
+    delete: redis::Script,
+}
+
+impl Store {
+    /// Connects; fails if the store does not answer.
+    pub async fn connect(config: StoreConfig) -> Result<Arc<Store>, StoreError> {
+        let client = redis::Client::open(config.url.as_str())?;
+        let manager = redis::aio::ConnectionManagerConfig::new()
+            .set_connection_timeout(Some(config.timeout))
+            .set_response_timeout(Some(config.timeout));
+        let mut conn = ConnectionManager::new_with_config(client, manager).await?;
+        let _: String = redis::cmd("PING").query_async(&mut conn).await?;
+        Ok(Arc::new(Store {
+            conn,
+            config,
+            scripts: Scripts {
+                claim: redis::Script::new(CLAIM),
+                save: redis::Script::new(SAVE),
+                renew: redis::Script::new(RENEW),
+                release: redis::Script::new(RELEASE),
+                delete: redis::Script::new(DELETE),
+            },
+            reachable: AtomicBool::new(true),
+            pending: Mutex::new(HashMap::new()),
+            wake: Notify::new(),
+            written: AtomicU64::new(0),
+        }))
+    }
+
+    /// Whether the last exchange with the store succeeded.
+    pub fn is_reachable(&self) -> bool {
+        self.reachable.load(Ordering::Relaxed)
+    }
+
+    fn note<T>(&self, result: redis::RedisResult<T>) -> Result<T, StoreError> {
+        let ok = result.is_ok();
+        if self.reachable.swap(ok, Ordering::Relaxed) != ok {
+            if ok {
+                tracing::info!("the store is reachable again");
+            } else {
+                tracing::warn!("the store is unreachable");
+            }
+            metrics::gauge!("glovetrack_store_reachable").set(if ok { 1.0 } else { 0.0 });
+        }
+        if !ok {
+            metrics::counter!("glovetrack_store_errors_total").increment(1);
+        }
+        Ok(result?)
+    }
+
+    fn ms(d: Duration) -> u64 {
+        d.as_millis().max(1) as u64
+    }
+
+    /// Takes the lease of a new or orphaned session.
+    pub async fn claim(&self, id: &str) -> Result<(), StoreError> {
+        let answer: redis::Value = self.note(
+            self.scripts
+                .claim
+                .key(lease_key(id))
+                .key(gone_key(id))
+                .arg(&self.config.replica)
+                .arg(Self::ms(self.config.lease))
+                .invoke_async(&mut self.conn.clone())
+                .await,
+        )?;
+        match answer {
+            redis::Value::Int(1) => Ok(()),
+            redis::Value::Int(_) => Err(StoreError::Held(id.into(), "none: deleted".into())),
+            other => {
+                let owner: String = redis::from_redis_value(other).unwrap_or_default();
+                Err(StoreError::Held(id.into(), owner))
+            }
+        }
+    }
+
+    /// Waits up to one lease time for the lease (its dead owner's runs out),
+    /// then reads the snapshot. `Ok(None)`: no such session.
+    pub async fn take_over(&self, id: &str) -> Result<Option<Box<Snapshot>>, StoreError> {
+        let Some(bytes) = self.load(id).await? else {
+            return Ok(None);
+        };
+        let deadline = Instant::now() + self.config.lease + Duration::from_millis(100);
+        loop {
+            match self.claim(id).await {
+                Ok(()) => break,
+                Err(StoreError::Held(_, owner)) if Instant::now() < deadline && !owner.starts_with("none") => {
+                    tokio::time::sleep(Duration::from_millis(50)).await;
+                }
+                Err(StoreError::Held(_, owner)) if owner.starts_with("none") => return Ok(None),
+                Err(e) => return Err(e),
+            }
+        }
+        // Read again: the old owner may have saved once more before its lease ran out.
+        let bytes = self.load(id).await?.unwrap_or(bytes);
+        let snapshot = decode_off_runtime(bytes)
+            .await
+            .map_err(|e| StoreError::Corrupt(id.into(), e))?;
+        metrics::counter!("glovetrack_sessions_taken_over_total").increment(1);
+        Ok(Some(snapshot))
+    }
+
+    async fn load(&self, id: &str) -> Result<Option<Vec<u8>>, StoreError> {
+        self.note(
+            redis::cmd("GET")
+                .arg(session_key(id))
+                .query_async(&mut self.conn.clone())
+                .await,
+        )
+    }
+
+    /// Whether the store has a snapshot of the session.
+    pub async fn exists(&self, id: &str) -> Result<bool, StoreError> {
+        self.note(
+            redis::cmd("EXISTS")
+                .arg(session_key(id))
+                .query_async(&mut self.conn.clone())
+                .await,
+        )
+    }
+
+    /// Writes a snapshot now (a new session's first).
+    pub async fn save(&self, id: &str, snapshot: &[u8]) -> Result<Saved, StoreError> {
+        let start = Instant::now();
+        let kept: i64 = self.note(
+            self.scripts
+                .save
+                .key(lease_key(id))
+                .key(session_key(id))
+                .key(gone_key(id))
+                .arg(&self.config.replica)
+                .arg(snapshot)
+                .arg(Self::ms(self.config.idle))
+                .arg(Self::ms(self.config.lease))
+                .invoke_async(&mut self.conn.clone())
+                .await,
+        )?;
+        metrics::histogram!("glovetrack_snapshot_write_seconds")
+            .record(start.elapsed().as_secs_f64());
+        metrics::counter!("glovetrack_snapshot_bytes_total").increment(snapshot.len() as u64);
+        self.written.fetch_add(1, Ordering::Relaxed);
+        Ok(if kept == 1 { Saved::Kept } else { Saved::Lost })
+    }
+
+    /// Queues a snapshot to be written by [`Store::write_pending`],
+    /// replacing any older one of the same session not yet written.
+    pub fn stage(&self, id: &str, snapshot: Vec<u8>) {
+        let mut pending = self.pending.lock().unwrap_or_else(|e| e.into_inner());
+        pending.insert(id.to_string(), snapshot);
+        drop(pending);
+        self.wake.notify_one();
+    }
+
+    /// Drops a staged snapshot (the session was deleted).
+    pub fn unstage(&self, id: &str) {
+        let mut pending = self.pending.lock().unwrap_or_else(|e| e.into_inner());
+        pending.remove(id);
+    }
+
+    /// Waits for staged snapshots and writes them all; returns the sessions
+    /// whose lease was lost, which this replica must drop.
+    pub async fn write_pending(&self) -> Vec<String> {
+        self.wake.notified().await;
+        self.flush().await
+    }
+
+    /// Writes every staged snapshot now.
+    pub async fn flush(&self) -> Vec<String> {
+        let batch: Vec<(String, Vec<u8>)> = {
+            let mut pending = self.pending.lock().unwrap_or_else(|e| e.into_inner());
+            pending.drain().collect()
+        };
+        let writes = batch.iter().map(|(id, bytes)| async move {
+            (id, self.save(id, bytes).await)
+        });
+        let mut lost = Vec::new();
+        let mut failed = Vec::new();
+        for (id, result) in futures_util::future::join_all(writes).await {
+            match result {
+                Ok(Saved::Kept) => {}
+                Ok(Saved::Lost) => lost.push(id.clone()),
+                Err(_) => failed.push(id.clone()),
+            }
+        }
+        if !failed.is_empty() {
+            // Keep the newest state to write when the store answers again,
+            // unless a newer one was staged meanwhile.
+            let mut pending = self.pending.lock().unwrap_or_else(|e| e.into_inner());
+            for (id, bytes) in batch {
+                if failed.contains(&id) {
+                    pending.entry(id).or_insert(bytes);
+                }
+            }
+        }
+        lost
+    }
+
+    /// Whether snapshots wait to be written.
+    pub fn has_pending(&self) -> bool {
+        !self.pending.lock().unwrap_or_else(|e| e.into_inner()).is_empty()
+    }
+
+    /// Renews the leases of `ids`; returns those no longer ours.
+    pub async fn renew(&self, ids: &[String]) -> Result<Vec<String>, StoreError> {
+        let mut lost = Vec::new();
+        for chunk in ids.chunks(256) {
+            let mut call = self.scripts.renew.prepare_invoke();
+            for id in chunk {
+                call.key(lease_key(id)).key(session_key(id));
+            }
+            call.arg(&self.config.replica)
+                .arg(Self::ms(self.config.lease))
+                .arg(Self::ms(self.config.idle));
+            let kept: Vec<i64> = self.note(call.invoke_async(&mut self.conn.clone()).await)?;
+            lost.extend(
+                chunk
+                    .iter()
+                    .zip(kept)
+                    .filter(|(_, k)| *k == 0)
+                    .map(|(id, _)| id.clone()),
+            );
+        }
+        Ok(lost)
+    }
+
+    /// Lets go of a session's lease (its snapshot stays for the next owner).
+    pub async fn release(&self, id: &str) -> Result<(), StoreError> {
+        let _: i64 = self.note(
+            self.scripts
+                .release
+                .key(lease_key(id))
+                .arg(&self.config.replica)
+                .invoke_async(&mut self.conn.clone())
+                .await,
+        )?;
+        Ok(())
+    }
+
+    /// Deletes a session's snapshot and lease for good.
+    pub async fn delete(&self, id: &str) -> Result<(), StoreError> {
+        self.unstage(id);
+        let _: i64 = self.note(
+            self.scripts
+                .delete
+                .key(lease_key(id))
+                .key(session_key(id))
+                .key(gone_key(id))
+                .arg(Self::ms(self.config.idle))
+                .invoke_async(&mut self.conn.clone())
+                .await,
+        )?;
+        Ok(())
+    }
+
+    /// Checks the store answers (for `/readyz`).
+    pub async fn ping(&self) -> bool {
+        let answer: redis::RedisResult<String> =
+            redis::cmd("PING").query_async(&mut self.conn.clone()).await;
+        self.note(answer).is_ok()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cli::loadtest::synthetic_frame;
+    use glovetrack_core::{Camera, HandGeometry, Handedness, TrackerConfig};
+
+    fn settings() -> SessionSettings {
+        serde_json::from_str(&crate::cli::loadtest::synthetic_session_json()).unwrap()
+    }
+
+    #[test]
+    fn a_session_restored_from_its_snapshot_tracks_exactly_as_if_never_interrupted() {
+        let hand = HandGeometry::from_hand_length(0.185, Handedness::Right).unwrap();
+        let mut config = TrackerConfig::default();
+        config.budget.iterations_per_frame = Some(150);
+        let mut uninterrupted = Tracker::new(Camera::vga(), hand, config);
+        let frame = |k: u32| {
+            let f = synthetic_frame(f64::from(k) / 30.0);
+            (f.t, f.observations())
+        };
+        for k in 0..20 {
+            let (t, obs) = frame(k);
+            uninterrupted.track(t, &obs);
+        }
+        let settings = settings();
+        let last = uninterrupted.track(frame(20).0, &frame(20).1);
+        let bytes = SnapshotOf {
+            settings: &settings,
+            tracker: &uninterrupted,
+            last_t: Some(last.t),
+            last_descriptor: Some(&last),
+            replica: "a",
+        }
+        .encode()
+        .unwrap();
+        let restored = Snapshot::decode(&bytes).unwrap();
+        assert_eq!(restored.replica, "a");
+        assert_eq!(restored.last_t, Some(last.t));
+        assert_eq!(restored.last_descriptor.as_ref().map(|d| d.frame), Some(last.frame));
+        let mut resumed = restored.tracker;
+        assert_eq!(resumed.frames(), uninterrupted.frames());
+        for k in 21..40 {
+            let (t, obs) = frame(k);
+            let a = uninterrupted.track(t, &obs);
+            let b = resumed.track(t, &obs);
+            assert_eq!(a.frame, b.frame);
+            assert_eq!(a.status, b.status);
+            assert_eq!(a.joints, b.joints, "frame {k}");
+            assert_eq!(a.params.angles, b.params.angles, "frame {k}");
+        }
+    }
+
+    #[test]
+    fn a_snapshot_of_another_version_is_refused_with_its_version() {
+        let settings = settings();
+        let hand = HandGeometry::from_hand_length(0.185, Handedness::Right).unwrap();
+        let tracker = Tracker::new(Camera::vga(), hand, TrackerConfig::default());
+        let bytes = SnapshotOf {
+            settings: &settings,
+            tracker: &tracker,
+            last_t: None,
+            last_descriptor: None,
+            replica: "a",
+        }
+        .encode()
+        .unwrap();
+        let mut value: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+        value["version"] = (SNAPSHOT_VERSION + 1).into();
+        let error = Snapshot::decode(&serde_json::to_vec(&value).unwrap()).unwrap_err();
+        assert!(error.contains(&format!("version {}", SNAPSHOT_VERSION + 1)), "{error}");
+        assert!(Snapshot::decode(b"{}").is_err());
+    }
+}
