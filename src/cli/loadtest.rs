@@ -36,6 +36,19 @@ pub struct LoadtestArgs {
     /// Bearer token, for a service started with `--token-file`.
     #[arg(long, env = "GLOVETRACK_TOKEN", hide_env_values = true)]
     pub token: Option<String>,
+    /// Reconnect a session whose stream is lost (a replica died, the
+    /// service restarted), trying for at most this many seconds; reports
+    /// reconnection times and the frames lost.
+    #[arg(long, value_name = "SECONDS")]
+    pub reconnect: Option<f64>,
+    /// After the run, track each session's frames here without interruption
+    /// and report how far the descriptors received after a reconnection are
+    /// from that run's (needs `--reconnect`).
+    #[arg(long, requires = "reconnect")]
+    pub compare: bool,
+    /// The service's `--frame-iteration-budget`, for `--compare`.
+    #[arg(long, default_value_t = 150)]
+    pub budget: u32,
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
@@ -119,6 +132,17 @@ impl Source {
                 frame.insert("t".into(), t.into());
                 frame.insert("markers".into(), frames[i]["markers"].clone());
                 Ok(serde_json::Value::Object(frame).to_string())
+            }
+        }
+    }
+
+    /// The true joints of the `k`-th frame of a session starting at `offset`, if known.
+    fn truth(&self, offset: usize, k: u64) -> Option<Joints> {
+        match self {
+            Source::Synthetic => None,
+            Source::Sequence { frames, .. } => {
+                let i = (offset + k as usize) % frames.len();
+                serde_json::from_value(frames[i]["truth"]["joints"].clone()).ok()
             }
         }
     }
@@ -208,18 +232,26 @@ struct SessionResult {
     dropped: u64,
     errors: u64,
     sent: u64,
+    /// Time from losing a stream to the `hello` of the next one.
+    reconnects: Vec<Duration>,
+    /// Frames sent that the resumed session had not taken in.
+    lost: u64,
+    /// Frames not sent while no stream was open.
+    skipped: u64,
 }
 
-async fn drive_session(
-    target: Target,
-    source: std::sync::Arc<Source>,
-    offset: usize,
-    rate: f64,
-    length: Duration,
-) -> Result<SessionResult, String> {
+/// The session's stream, as the two halves of its socket.
+type Socket = tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
+
+/// Opens the session's stream, its first message `seq`; returns the
+/// socket and its `hello`.
+async fn open_stream(
+    target: &Target,
+    id: &str,
+    seq: u64,
+) -> Result<(Socket, serde_json::Value), String> {
     use tokio_tungstenite::tungstenite::client::IntoClientRequest;
-    let id = create_session(&target, &source.settings()).await?;
-    let url = format!("ws://{}/v1/sessions/{id}/stream", target.addr);
+    let url = format!("ws://{}/v1/sessions/{id}/stream?seq={seq}", target.addr);
     let mut request = url
         .as_str()
         .into_client_request()
@@ -230,34 +262,130 @@ async fn drive_session(
             .map_err(|_| "the token is not a header value".to_string())?;
         request.headers_mut().insert("authorization", value);
     }
-    let (socket, _) = tokio_tungstenite::connect_async(request)
+    let (mut socket, _) = tokio_tungstenite::connect_async(request)
         .await
         .map_err(|e| format!("{url}: {e}"))?;
-    let (mut tx, mut rx) = socket.split();
-    let mut result = SessionResult::default();
-    let mut in_flight: VecDeque<(u64, Instant)> = VecDeque::new();
-    let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / rate));
-    let start = Instant::now();
-    let end = tokio::time::Instant::now() + length;
-    let mut seq = 0u64;
-    let mut sending = true;
     loop {
+        match socket.next().await {
+            Some(Ok(Message::Text(text))) => {
+                let hello: serde_json::Value =
+                    serde_json::from_str(text.as_str()).map_err(|e| e.to_string())?;
+                if hello["type"] == "hello" {
+                    return Ok((socket, hello));
+                }
+            }
+            Some(Ok(_)) => {}
+            Some(Err(e)) => return Err(format!("{url}: {e}")),
+            None => return Err(format!("{url}: closed before hello")),
+        }
+    }
+}
+
+/// How one session is driven.
+#[derive(Clone)]
+struct Drive {
+    target: Target,
+    source: std::sync::Arc<Source>,
+    offset: usize,
+    rate: f64,
+    length: Duration,
+    /// Reconnect when the stream is lost, for this long at most.
+    reconnect: Option<Duration>,
+}
+
+impl Drive {
+    /// The timestamp of frame `k`.
+    fn t(&self, k: u64) -> f64 {
+        k as f64 / self.rate
+    }
+}
+
+/// What became of one session's frames.
+struct Outcome {
+    result: SessionResult,
+    /// Indices of the frames sent.
+    sent: Vec<u64>,
+    /// Joints received after a reconnection, by frame index.
+    resumed: Vec<(u64, Joints)>,
+}
+
+/// Streams frames at the rate for the length, reconnecting if asked.
+async fn drive_session(drive: Drive) -> Result<Outcome, String> {
+    let id = create_session(&drive.target, &drive.source.settings()).await?;
+    let (socket, _) = open_stream(&drive.target, &id, 0).await?;
+    let mut socket = Some(socket);
+    let mut result = SessionResult::default();
+    let mut resumed_joints = Vec::new();
+    let mut sent_frames = Vec::new();
+    // (seq, frame index, sent at) of the frames not yet answered.
+    let mut in_flight: VecDeque<(u64, u64, Instant)> = VecDeque::new();
+    let period = Duration::from_secs_f64(1.0 / drive.rate);
+    let mut tick = tokio::time::interval(period);
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let start = tokio::time::Instant::now();
+    let frames_in_run = (drive.length.as_secs_f64() * drive.rate).floor() as u64;
+    // The next frame index, and the next message's seq (which goes on
+    // counting across connections).
+    let mut next = 0u64;
+    let mut seq = 0u64;
+    let mut reconnected = false;
+    loop {
+        let Some(live) = socket.as_mut() else {
+            // The stream is lost: reconnect to whichever replica answers.
+            let lost_at = Instant::now();
+            let give_up = lost_at + drive.reconnect.unwrap_or_default();
+            let (fresh, hello) = loop {
+                match open_stream(&drive.target, &id, seq).await {
+                    Ok(opened) => break opened,
+                    Err(e) if Instant::now() >= give_up => {
+                        return Err(format!("session {id}: no stream again: {e}"));
+                    }
+                    Err(_) => tokio::time::sleep(Duration::from_millis(50)).await,
+                }
+            };
+            result.reconnects.push(lost_at.elapsed());
+            // Every frame sent and not dropped was tracked before, or lost.
+            let held = hello["frames"].as_u64().unwrap_or(0);
+            result.lost = result.sent.saturating_sub(held + result.dropped);
+            // The frames still in flight will never be answered.
+            in_flight.clear();
+            reconnected = true;
+            socket = Some(fresh);
+            continue;
+        };
         tokio::select! {
-            _ = tick.tick(), if sending => {
-                if tokio::time::Instant::now() >= end {
-                    sending = false;
+            _ = tick.tick(), if next < frames_in_run => {
+                // Frames fall due in real time; those due while no stream
+                // was open are not sent.
+                let due = ((start.elapsed().as_secs_f64() * drive.rate) as u64).max(next);
+                if due >= frames_in_run {
+                    result.skipped += frames_in_run - next;
+                    next = frames_in_run;
                     continue;
                 }
-                let text = source.frame(offset, seq, start.elapsed().as_secs_f64())?;
-                in_flight.push_back((seq, Instant::now()));
+                result.skipped += due - next;
+                next = due;
+                let text = drive.source.frame(drive.offset, next, drive.t(next))?;
+                in_flight.push_back((seq, next, Instant::now()));
+                sent_frames.push(next);
+                next += 1;
                 seq += 1;
                 result.sent += 1;
-                tx.send(Message::text(text)).await.map_err(|e| e.to_string())?;
+                if live.send(Message::text(text)).await.is_err() && drive.reconnect.is_some() {
+                    socket = None;
+                }
             }
-            message = rx.next() => {
-                let Some(Ok(Message::Text(text))) = message else {
-                    if matches!(message, None | Some(Ok(Message::Close(_)))) { break; }
-                    continue;
+            message = live.next() => {
+                let text = match message {
+                    Some(Ok(Message::Text(text))) => text,
+                    Some(Ok(Message::Close(_))) | None | Some(Err(_)) => {
+                        if drive.reconnect.is_some() && next < frames_in_run {
+                            socket = None;
+                            continue;
+                        }
+                        break;
+                    }
+                    Some(Ok(_)) => continue,
                 };
                 let value: serde_json::Value = serde_json::from_str(text.as_str()).unwrap_or_default();
                 let Some(got) = value["seq"].as_u64() else { continue };
@@ -265,20 +393,93 @@ async fn drive_session(
                 if value["type"] == "error" {
                     result.errors += 1;
                 }
-                while let Some((s, sent)) = in_flight.front().copied() {
+                while let Some((s, k, sent)) = in_flight.front().copied() {
                     if s > got { break; }
                     in_flight.pop_front();
                     if s == got && value["type"] == "descriptor" {
                         result.latencies.push(sent.elapsed());
+                        if reconnected
+                            && let Ok(joints) = serde_json::from_value::<Joints>(value["joints"].clone())
+                        {
+                            resumed_joints.push((k, joints));
+                        }
                     }
                 }
-                if !sending && in_flight.is_empty() { break; }
+                if next >= frames_in_run && in_flight.is_empty() { break; }
             }
-            _ = tokio::time::sleep_until(end + Duration::from_secs(5)), if !sending => break,
+            _ = tokio::time::sleep_until(start + drive.length + Duration::from_secs(5)), if next >= frames_in_run => break,
         }
     }
-    let _ = tx.send(Message::Close(None)).await;
-    Ok(result)
+    if let Some(mut live) = socket {
+        let _ = live.send(Message::Close(None)).await;
+    }
+    Ok(Outcome {
+        result,
+        sent: sent_frames,
+        resumed: resumed_joints,
+    })
+}
+
+type Joints = [[f64; 3]; 21];
+
+/// How the descriptors received after reconnections compare, frame by
+/// frame (mean joint distance, mm).
+#[derive(Default)]
+struct Comparison {
+    /// From a run here on the very frames the session was sent, without
+    /// the failover: what the failover itself cost.
+    failover: Vec<f64>,
+    /// From a run here on every frame, none skipped while reconnecting:
+    /// what the failover and the gap cost together.
+    uninterrupted: Vec<f64>,
+    /// The uninterrupted run's own error from the truth, on the same frames.
+    own_error: Vec<f64>,
+    /// The resumed session's error from the truth.
+    resumed_error: Vec<f64>,
+}
+
+fn mean_distance_mm(a: &Joints, b: &Joints) -> f64 {
+    a.iter()
+        .zip(b.iter())
+        .map(|(a, b)| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt())
+        .sum::<f64>()
+        / a.len() as f64
+        * 1e3
+}
+
+/// Tracks a session's frames here, once as sent and once without the
+/// frames skipped while reconnecting, and compares them with what the
+/// session answered after each reconnection.
+fn compare(drive: &Drive, outcome: &Outcome, budget: u32, into: &mut Comparison) -> Result<(), String> {
+    let Some(last) = outcome.resumed.iter().map(|(k, _)| *k).max() else {
+        return Ok(());
+    };
+    let settings: crate::server::sessions::SessionSettings =
+        serde_json::from_str(&drive.source.settings()).map_err(|e| e.to_string())?;
+    let mut config = glovetrack_core::TrackerConfig::default();
+    config.budget.iterations_per_frame = (budget > 0).then_some(budget);
+    let tracker = || crate::server::sessions::tracker_for(&settings, config.clone()).map_err(|e| e.to_string());
+    let run = |frames: &mut dyn Iterator<Item = u64>| -> Result<std::collections::HashMap<u64, Joints>, String> {
+        let mut tracker = tracker()?;
+        let mut joints = std::collections::HashMap::new();
+        for k in frames {
+            let text = drive.source.frame(drive.offset, k, drive.t(k))?;
+            let frame: Frame = serde_json::from_str(&text).map_err(|e| e.to_string())?;
+            joints.insert(k, tracker.track(frame.t, &frame.observations()).joints);
+        }
+        Ok(joints)
+    };
+    let as_sent = run(&mut outcome.sent.iter().copied().filter(|k| *k <= last))?;
+    let every = run(&mut (0..=last))?;
+    for (k, joints) in &outcome.resumed {
+        into.failover.push(mean_distance_mm(joints, &as_sent[k]));
+        into.uninterrupted.push(mean_distance_mm(joints, &every[k]));
+        if let Some(truth) = drive.source.truth(drive.offset, *k) {
+            into.own_error.push(mean_distance_mm(&every[k], &truth));
+            into.resumed_error.push(mean_distance_mm(joints, &truth));
+        }
+    }
+    Ok(())
 }
 
 fn percentile(sorted: &[Duration], q: f64) -> f64 {
@@ -289,31 +490,38 @@ fn percentile(sorted: &[Duration], q: f64) -> f64 {
     sorted[i].as_secs_f64() * 1e3
 }
 
+fn percentile_of(sorted: &[f64], q: f64) -> f64 {
+    glovetrack_core::eval::percentile(sorted, q).unwrap_or(f64::NAN)
+}
+
 pub fn run(args: LoadtestArgs) -> Result<(), CliError> {
-    if !(args.rate > 0.0 && args.seconds > 0.0 && args.sessions > 0) {
+    if !(args.rate > 0.0 && args.seconds > 0.0 && args.sessions > 0)
+        || args.reconnect.is_some_and(|r| !(r >= 0.0 && r.is_finite()))
+    {
         return Err(CliError::Input(
-            "--sessions, --rate and --seconds must be positive".into(),
+            "--sessions, --rate and --seconds must be positive, --reconnect a number of seconds"
+                .into(),
         ));
     }
     let source = std::sync::Arc::new(Source::read(args.sequence.as_deref())?);
     let runtime = tokio::runtime::Runtime::new().map_err(|e| CliError::Other(e.to_string()))?;
-    let length = Duration::from_secs_f64(args.seconds);
+    let drives: Vec<Drive> = (0..args.sessions)
+        .map(|k| Drive {
+            target: Target {
+                addr: args.addr.clone(),
+                token: args.token.clone(),
+            },
+            source: source.clone(),
+            offset: source.offset(k, args.sessions),
+            rate: args.rate,
+            length: Duration::from_secs_f64(args.seconds),
+            reconnect: args.reconnect.map(Duration::from_secs_f64),
+        })
+        .collect();
     let results = runtime.block_on(async {
-        let tasks: Vec<_> = (0..args.sessions)
-            .map(|k| {
-                let offset = source.offset(k, args.sessions);
-                let target = Target {
-                    addr: args.addr.clone(),
-                    token: args.token.clone(),
-                };
-                tokio::spawn(drive_session(
-                    target,
-                    source.clone(),
-                    offset,
-                    args.rate,
-                    length,
-                ))
-            })
+        let tasks: Vec<_> = drives
+            .iter()
+            .map(|d| tokio::spawn(drive_session(d.clone())))
             .collect();
         let mut results = Vec::new();
         for t in tasks {
@@ -322,26 +530,66 @@ pub fn run(args: LoadtestArgs) -> Result<(), CliError> {
         results
     });
     let mut total = SessionResult::default();
-    for r in results {
-        let r = r.map_err(CliError::Other)?;
+    let mut comparison = Comparison::default();
+    for (drive, r) in drives.iter().zip(results) {
+        let outcome = r.map_err(CliError::Other)?;
+        if args.compare {
+            compare(drive, &outcome, args.budget, &mut comparison).map_err(CliError::Other)?;
+        }
+        let r = outcome.result;
         total.latencies.extend(r.latencies);
         total.dropped += r.dropped;
         total.errors += r.errors;
         total.sent += r.sent;
+        total.reconnects.extend(r.reconnects);
+        total.lost += r.lost;
+        total.skipped += r.skipped;
     }
     total.latencies.sort();
+    total.reconnects.sort();
+    for v in [
+        &mut comparison.failover,
+        &mut comparison.uninterrupted,
+        &mut comparison.own_error,
+        &mut comparison.resumed_error,
+    ] {
+        v.sort_by(f64::total_cmp);
+    }
     let fps = total.latencies.len() as f64 / args.seconds;
     let (p50, p99, max) = (
         percentile(&total.latencies, 0.5),
         percentile(&total.latencies, 0.99),
         percentile(&total.latencies, 1.0),
     );
+    let (reconnect_p50, reconnect_p99) = (
+        percentile(&total.reconnects, 0.5),
+        percentile(&total.reconnects, 0.99),
+    );
+    let summarise = |v: &[f64]| {
+        serde_json::json!({"p50": percentile_of(v, 0.5), "p95": percentile_of(v, 0.95), "max": percentile_of(v, 1.0)})
+    };
     if args.json {
-        let summary = serde_json::json!({
+        let mut summary = serde_json::json!({
             "sessions": args.sessions, "rate_hz": args.rate, "seconds": args.seconds,
             "sent": total.sent, "descriptors": total.latencies.len(), "fps": fps,
             "p50_ms": p50, "p99_ms": p99, "max_ms": max, "dropped": total.dropped, "errors": total.errors,
         });
+        if args.reconnect.is_some() {
+            summary["reconnects"] = total.reconnects.len().into();
+            summary["reconnect_p50_ms"] = reconnect_p50.into();
+            summary["reconnect_p99_ms"] = reconnect_p99.into();
+            summary["lost"] = total.lost.into();
+            summary["skipped"] = total.skipped.into();
+        }
+        if args.compare {
+            summary["after_reconnecting"] = serde_json::json!({
+                "frames": comparison.failover.len(),
+                "from_same_frames_mm": summarise(&comparison.failover),
+                "from_uninterrupted_mm": summarise(&comparison.uninterrupted),
+                "uninterrupted_error_mm": summarise(&comparison.own_error),
+                "resumed_error_mm": summarise(&comparison.resumed_error),
+            });
+        }
         say!("{summary}")?;
     } else {
         say!(
@@ -354,6 +602,37 @@ pub fn run(args: LoadtestArgs) -> Result<(), CliError> {
             total.dropped,
             total.errors
         )?;
+        if args.reconnect.is_some() {
+            say!(
+                "reconnections {}: p50 {reconnect_p50:.0} ms, p99 {reconnect_p99:.0} ms; frames lost {}, not sent while reconnecting {}",
+                total.reconnects.len(),
+                total.lost,
+                total.skipped
+            )?;
+        }
+        if args.compare {
+            let line = |v: &[f64]| {
+                format!(
+                    "p50 {:.2}, p95 {:.2}, max {:.2} mm",
+                    percentile_of(v, 0.5),
+                    percentile_of(v, 0.95),
+                    percentile_of(v, 1.0)
+                )
+            };
+            say!(
+                "after reconnecting, {} frames: from a run on the same frames {}; from an uninterrupted run {}",
+                comparison.failover.len(),
+                line(&comparison.failover),
+                line(&comparison.uninterrupted)
+            )?;
+            if !comparison.own_error.is_empty() {
+                say!(
+                    "  error from the truth: resumed {}; uninterrupted {}",
+                    line(&comparison.resumed_error),
+                    line(&comparison.own_error)
+                )?;
+            }
+        }
     }
     Ok(())
 }

@@ -135,6 +135,12 @@ pub struct ServerConfig {
     /// Time given on shutdown to finish in-flight frames and close sockets.
     #[arg(long, env = "GLOVETRACK_SHUTDOWN_GRACE_MS", default_value_t = 5_000)]
     pub shutdown_grace_ms: u64,
+    /// Addresses of proxies in front of the service (nginx), comma-separated.
+    /// A request from one counts against the client its last
+    /// `X-Forwarded-For` entry names, and its connections are not capped
+    /// per client (the proxy's own limits apply).
+    #[arg(long, env = "GLOVETRACK_TRUSTED_PROXIES", value_delimiter = ',')]
+    pub trusted_proxies: Vec<std::net::IpAddr>,
     /// A shared store, `redis://host:port/db`: sessions snapshot into it
     /// and any replica with the same store can take them over. Without it
     /// everything lives in this process.

@@ -169,8 +169,8 @@ impl App {
     }
 }
 
-/// Writes staged snapshots as they come and renews the leases, dropping
-/// the sessions another replica took.
+/// Writes staged snapshots as they come, renews the leases (dropping the
+/// sessions another replica took) and hands sessions over when asked.
 async fn keep_store(state: AppState, store: Arc<Store>) {
     let writes = async {
         loop {
@@ -179,7 +179,7 @@ async fn keep_store(state: AppState, store: Arc<Store>) {
         }
     };
     let renewals = async {
-        let mut tick = tokio::time::interval(store.config.lease / 3);
+        let mut tick = tokio::time::interval(store.renewal_interval());
         tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         loop {
             tick.tick().await;
@@ -189,7 +189,16 @@ async fn keep_store(state: AppState, store: Arc<Store>) {
             }
         }
     };
-    tokio::join!(writes, renewals);
+    let handovers = store.serve_handovers(|id| {
+        let state = state.clone();
+        let store = store.clone();
+        async move {
+            // Its streams close (1012) and its clients reconnect to the asker.
+            state.sessions.moved(std::slice::from_ref(&id));
+            store.hand_over(&id).await;
+        }
+    });
+    tokio::join!(writes, renewals, handovers);
 }
 
 /// On shutdown with a store: writes the last snapshots and lets go of the
@@ -201,6 +210,7 @@ async fn hand_over(state: &AppState, store: &Store) {
     for id in &ids {
         let _ = store.release(id).await;
     }
+    store.stop_heartbeat().await;
     tracing::info!(sessions = ids.len(), "handed the sessions over");
 }
 
@@ -287,11 +297,19 @@ pub async fn serve(
             },
             _ = &mut shutdown => break,
         };
-        // One address may not hold every connection.
-        let Ok(share) = per_client.take(&shares::Client::at(Some(peer))) else {
-            metrics::counter!("glovetrack_connections_refused_total").increment(1);
-            drop(stream);
-            continue;
+        let proxied = state.config.trusted_proxies.contains(&peer.ip());
+        // One address may not hold every connection (a proxy's are its own to limit).
+        let share = if proxied {
+            None
+        } else {
+            match per_client.take(&shares::Client::at(Some(peer))) {
+                Ok(share) => Some(share),
+                Err(_) => {
+                    metrics::counter!("glovetrack_connections_refused_total").increment(1);
+                    drop(stream);
+                    continue;
+                }
+            }
         };
         let _ = stream.set_nodelay(true);
         let router = router.clone();
@@ -301,6 +319,9 @@ pub async fn serve(
                 request
                     .extensions_mut()
                     .insert(axum::extract::ConnectInfo(peer));
+                if proxied && let Some(client) = shares::Client::forwarded(request.headers()) {
+                    request.extensions_mut().insert(client);
+                }
                 router.clone().call(request)
             });
         let connection = http

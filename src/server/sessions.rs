@@ -49,6 +49,24 @@ pub fn frame_layout(layout: Layout) -> Result<Layout, ApiError> {
     Ok(layout)
 }
 
+/// The tracker a session with `settings` starts with; camera, hand, layout
+/// and glove errors are 422.
+pub fn tracker_for(settings: &SessionSettings, config: TrackerConfig) -> Result<Tracker, ApiError> {
+    settings
+        .camera
+        .validate()
+        .map_err(|e| ApiError::Invalid(format!("camera: {e}")))?;
+    let hand = settings
+        .hand
+        .geometry()
+        .map_err(|e| ApiError::Invalid(format!("hand: {e}")))?;
+    frame_layout(settings.layout)?;
+    // The glove is checked now, its detector built when an image comes.
+    let glove = glovetrack_core::detect::Glove::from_spec(&settings.glove)
+        .map_err(|e| ApiError::Invalid(e.to_string()))?;
+    Ok(Tracker::new(settings.camera.clone(), hand, config).with_markers(&glove.markers))
+}
+
 /// Where a frame came from, for the metrics.
 #[derive(Copy, Clone, Debug)]
 pub enum FrameSource {
@@ -172,21 +190,8 @@ impl Session {
         share: Share,
         store: Option<(Arc<Store>, u64)>,
     ) -> Result<Session, ApiError> {
-        settings
-            .camera
-            .validate()
-            .map_err(|e| ApiError::Invalid(format!("camera: {e}")))?;
-        let hand = settings
-            .hand
-            .geometry()
-            .map_err(|e| ApiError::Invalid(format!("hand: {e}")))?;
-        frame_layout(settings.layout)?;
-        // The glove is checked now, its detector built when an image comes.
-        let glove = glovetrack_core::detect::Glove::from_spec(&settings.glove)
-            .map_err(|e| ApiError::Invalid(e.to_string()))?;
-        let handedness = hand.handedness;
-        let tracker =
-            Tracker::new(settings.camera.clone(), hand, tracker).with_markers(&glove.markers);
+        let tracker = tracker_for(&settings, tracker)?;
+        let handedness = tracker.hand().handedness;
         Ok(Session {
             id,
             handedness,

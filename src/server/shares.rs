@@ -25,6 +25,19 @@ impl Client {
         Client(format!("token {:016x}", h.finish()))
     }
 
+    /// The client a trusted proxy forwards for: the last `X-Forwarded-For`
+    /// entry, which the proxy itself appended.
+    pub fn forwarded(headers: &axum::http::HeaderMap) -> Option<Client> {
+        let last = headers
+            .get_all("x-forwarded-for")
+            .iter()
+            .filter_map(|v| v.to_str().ok())
+            .flat_map(|v| v.split(','))
+            .next_back()?;
+        let ip: std::net::IpAddr = last.trim().parse().ok()?;
+        Some(Client(format!("address {ip}")))
+    }
+
     /// The client connecting from `addr` (none: a router driven without a socket).
     pub fn at(addr: Option<SocketAddr>) -> Client {
         match addr {

@@ -10,11 +10,15 @@
 //!   Redis TTL, refreshed while its owner keeps it.
 //! * `gone:{id}`: a deleted session, so that its owner's late save does
 //!   not bring it back.
+//! * `alive:{replica}`: a replica's heartbeat, a third of the lease long.
+//!   A lease whose owner has no heartbeat may be taken at once, so a dead
+//!   replica's sessions move in about a heartbeat, not a whole lease.
 //!
 //! Every write is a Lua script that checks the lease first, so a replica
 //! that lost a session can never overwrite its new owner's state.
 
 use std::collections::HashMap;
+use std::future::Future;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
@@ -22,6 +26,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use glovetrack_core::{Descriptor, Tracker};
 use redis::aio::ConnectionManager;
 use serde::{Deserialize, Serialize};
+use futures_util::StreamExt;
 use tokio::sync::Notify;
 
 use super::sessions::SessionSettings;
@@ -151,11 +156,12 @@ pub enum Saved {
     Lost,
 }
 
-/// Takes the lease if it is free or already ours.
+/// Takes the lease if it is free, already ours, or held by a replica whose
+/// heartbeat has stopped.
 const CLAIM: &str = r"
 if redis.call('EXISTS', KEYS[2]) == 1 then return -1 end
 local owner = redis.call('GET', KEYS[1])
-if owner and owner ~= ARGV[1] then return owner end
+if owner and owner ~= ARGV[1] and redis.call('EXISTS', ARGV[3] .. owner) == 1 then return owner end
 redis.call('SET', KEYS[1], ARGV[1], 'PX', ARGV[2])
 return 1";
 
@@ -201,12 +207,22 @@ fn lease_key(id: &str) -> String {
 fn session_key(id: &str) -> String {
     format!("{PREFIX}session:{id}")
 }
+fn alive_key(replica: &str) -> String {
+    format!("{PREFIX}alive:{replica}")
+}
+fn handover_channel(replica: &str) -> String {
+    format!("{PREFIX}handover:{replica}")
+}
+/// How often a replica waiting for a session asks its owner again.
+const HANDOVER_REPEAT: Duration = Duration::from_millis(500);
+
 fn gone_key(id: &str) -> String {
     format!("{PREFIX}gone:{id}")
 }
 
 /// A connection to the shared store, and the snapshots waiting to be written.
 pub struct Store {
+    client: redis::Client,
     conn: ConnectionManager,
     pub config: StoreConfig,
     scripts: Scripts,
@@ -234,9 +250,10 @@ impl Store {
         let manager = redis::aio::ConnectionManagerConfig::new()
             .set_connection_timeout(Some(config.timeout))
             .set_response_timeout(Some(config.timeout));
-        let mut conn = ConnectionManager::new_with_config(client, manager).await?;
+        let mut conn = ConnectionManager::new_with_config(client.clone(), manager).await?;
         let _: String = redis::cmd("PING").query_async(&mut conn).await?;
         Ok(Arc::new(Store {
+            client,
             conn,
             config,
             scripts: Scripts {
@@ -274,6 +291,25 @@ impl Store {
         Ok(result?)
     }
 
+    /// Lifetime of the heartbeat: a replica silent this long counts as dead
+    /// and its sessions may be taken before their leases run out.
+    pub fn heartbeat(&self) -> Duration {
+        self.config.lease / 3
+    }
+
+    /// How often leases and the heartbeat are renewed.
+    pub fn renewal_interval(&self) -> Duration {
+        self.heartbeat() / 2
+    }
+
+    /// Stops the heartbeat at once (on shutdown, after the handover).
+    pub async fn stop_heartbeat(&self) {
+        let _: redis::RedisResult<i64> = redis::cmd("DEL")
+            .arg(alive_key(&self.config.replica))
+            .query_async(&mut self.conn.clone())
+            .await;
+    }
+
     fn ms(d: Duration) -> u64 {
         d.as_millis().max(1) as u64
     }
@@ -287,6 +323,7 @@ impl Store {
                 .key(gone_key(id))
                 .arg(&self.config.replica)
                 .arg(Self::ms(self.config.lease))
+                .arg(format!("{PREFIX}alive:"))
                 .invoke_async(&mut self.conn.clone())
                 .await,
         )?;
@@ -300,20 +337,28 @@ impl Store {
         }
     }
 
-    /// Waits up to one lease time for the lease (its dead owner's runs out),
-    /// then reads the snapshot. `Ok(None)`: no such session.
+    /// Waits up to one lease time for the lease (a live owner hands it over
+    /// when asked; a dead one's heartbeat or lease runs out), then reads the
+    /// snapshot. `Ok(None)`: no such session.
     pub async fn take_over(&self, id: &str) -> Result<Option<Box<Snapshot>>, StoreError> {
         let Some(bytes) = self.load(id).await? else {
             return Ok(None);
         };
         let deadline = Instant::now() + self.config.lease + Duration::from_millis(100);
+        let mut asked = None;
         loop {
             match self.claim(id).await {
                 Ok(()) => break,
-                Err(StoreError::Held(_, owner)) if Instant::now() < deadline && !owner.starts_with("none") => {
-                    tokio::time::sleep(Duration::from_millis(50)).await;
-                }
                 Err(StoreError::Held(_, owner)) if owner.starts_with("none") => return Ok(None),
+                Err(StoreError::Held(_, owner)) if Instant::now() < deadline => {
+                    // A live owner hands the session over when asked; a dead
+                    // one's lease runs out.
+                    if asked.is_none_or(|at: Instant| at.elapsed() > HANDOVER_REPEAT) {
+                        self.ask_handover(&owner, id).await?;
+                        asked = Some(Instant::now());
+                    }
+                    tokio::time::sleep(Duration::from_millis(20)).await;
+                }
                 Err(e) => return Err(e),
             }
         }
@@ -324,6 +369,55 @@ impl Store {
             .map_err(|e| StoreError::Corrupt(id.into(), e))?;
         metrics::counter!("glovetrack_sessions_taken_over_total").increment(1);
         Ok(Some(snapshot))
+    }
+
+    async fn ask_handover(&self, owner: &str, id: &str) -> Result<(), StoreError> {
+        let _: i64 = self.note(
+            redis::cmd("PUBLISH")
+                .arg(handover_channel(owner))
+                .arg(id)
+                .query_async(&mut self.conn.clone())
+                .await,
+        )?;
+        Ok(())
+    }
+
+    /// Calls `hand_over` with each session another replica asks this one
+    /// for, resubscribing whenever the store's connection is lost.
+    pub async fn serve_handovers<F: Future<Output = ()>>(&self, hand_over: impl Fn(String) -> F) {
+        loop {
+            match self.client.get_async_pubsub().await {
+                Ok(mut pubsub) => {
+                    if pubsub
+                        .subscribe(handover_channel(&self.config.replica))
+                        .await
+                        .is_ok()
+                    {
+                        let mut messages = pubsub.on_message();
+                        while let Some(message) = messages.next().await {
+                            if let Ok(id) = message.get_payload::<String>() {
+                                hand_over(id).await;
+                            }
+                        }
+                    }
+                }
+                Err(e) => tracing::debug!(error = %e, "no handover subscription"),
+            }
+            tokio::time::sleep(Duration::from_millis(500)).await;
+        }
+    }
+
+    /// Writes the staged snapshot of one session, if any, and lets go of its lease.
+    pub async fn hand_over(&self, id: &str) {
+        let staged = self
+            .pending
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .remove(id);
+        if let Some(bytes) = staged {
+            let _ = self.save(id, &bytes).await;
+        }
+        let _ = self.release(id).await;
     }
 
     async fn load(&self, id: &str) -> Result<Option<Vec<u8>>, StoreError> {
@@ -426,8 +520,18 @@ impl Store {
         !self.pending.lock().unwrap_or_else(|e| e.into_inner()).is_empty()
     }
 
-    /// Renews the leases of `ids`; returns those no longer ours.
+    /// Renews this replica's heartbeat and the leases of `ids`; returns
+    /// those no longer ours.
     pub async fn renew(&self, ids: &[String]) -> Result<Vec<String>, StoreError> {
+        let _: () = self.note(
+            redis::cmd("SET")
+                .arg(alive_key(&self.config.replica))
+                .arg(1)
+                .arg("PX")
+                .arg(Self::ms(self.heartbeat()))
+                .query_async(&mut self.conn.clone())
+                .await,
+        )?;
         let mut lost = Vec::new();
         for chunk in ids.chunks(256) {
             let mut call = self.scripts.renew.prepare_invoke();
