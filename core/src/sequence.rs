@@ -264,14 +264,15 @@ pub struct Truth {
 }
 
 /// What a candidate marker says about which point it is.
-#[derive(Copy, Clone, Debug, PartialEq, Eq)]
+#[derive(Copy, Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Label {
     Joint(Joint),
     Finger(Finger),
 }
 
 /// A candidate as the tracker sees it.
-#[derive(Copy, Clone, Debug, PartialEq)]
+#[derive(Copy, Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Observation {
     pub label: Label,
     pub u: f64,

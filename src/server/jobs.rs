@@ -72,23 +72,55 @@ pub struct Job {
     camera: Camera,
     /// The frames' timestamps (a BVH download's frame time).
     times: Vec<f64>,
-    /// Where the descriptors are written, one JSON document a line.
-    path: PathBuf,
+    /// The file the descriptors are written to, one JSON document a line;
+    /// `None` when they go to the shared store.
+    path: Option<PathBuf>,
     frames: usize,
     /// Frame fits the job needs: one per frame, two when smoothed.
     work: usize,
     cancelled: AtomicBool,
     progress: Mutex<Progress>,
-    /// The uploader's place among its share of jobs, while the job is kept.
-    _share: Share,
+    /// The uploader's place among its share of jobs, while the job is kept
+    /// (a job taken from the shared queue has none here).
+    _share: Option<Share>,
+}
+
+/// Where a job's descriptors go.
+pub enum Results {
+    /// A file of this replica's.
+    File(BufWriter<File>),
+    /// The shared store, in chunks of whole lines.
+    Store(super::queue::StoredResults),
+}
+
+impl Results {
+    fn write_line(&mut self, line: &[u8]) -> Result<(), ApiError> {
+        match self {
+            Results::File(f) => f
+                .write_all(line)
+                .map_err(|e| ApiError::Internal(format!("job results: {e}"))),
+            Results::Store(r) => r.write_line(line),
+        }
+    }
+
+    /// Makes what is written readable.
+    fn flush(&mut self) -> Result<(), ApiError> {
+        match self {
+            Results::File(f) => f
+                .flush()
+                .map_err(|e| ApiError::Internal(format!("job results: {e}"))),
+            // Only whole chunks are readable while the job runs.
+            Results::Store(_) => Ok(()),
+        }
+    }
 }
 
 struct Progress {
     state: JobState,
     /// Frame fits done, of [`Job::work`].
     done: usize,
-    /// The open result file while the job runs.
-    results: Option<BufWriter<File>>,
+    /// Where results go while the job runs.
+    results: Option<Results>,
     /// Bytes written to it, and the most it may take.
     result_bytes: u64,
     max_result_bytes: u64,
@@ -153,14 +185,15 @@ impl Job {
         };
         // Only whole lines: what is flushed so far.
         if let Some(results) = p.results.as_mut() {
-            results
-                .flush()
-                .map_err(|e| ApiError::Internal(format!("job {} results: {e}", self.id)))?;
+            results.flush()?;
         }
         let written = p.result_bytes;
         drop(p);
+        let path = self.path.as_ref().ok_or_else(|| {
+            ApiError::Internal(format!("job {} keeps its results in the store", self.id))
+        })?;
         // An open file stays readable if the job is removed meanwhile.
-        let file = File::open(&self.path)
+        let file = File::open(path)
             .map_err(|e| ApiError::Internal(format!("job {} results: {e}", self.id)))?;
         let from = from.unwrap_or(0);
         if layout == Layout::Native && from == 0 {
@@ -168,19 +201,21 @@ impl Job {
             let stream = tokio_util::io::ReaderStream::new(whole);
             return Ok((layout.media_type(), Body::from_stream(stream)));
         }
-        // Only BVH uses the hand, and it is there: BVH waits for the end.
-        let writer = (layout != Layout::Native).then(|| {
-            RecordingWriter::new(layout, &self.camera, &hand.unwrap_or_default(), &self.times)
-        });
+        let writer = download_writer(layout, &self.camera, hand, &self.times);
         let file = std::io::Read::take(file, written);
         Ok((layout.media_type(), convert_streaming(file, from, writer)))
     }
 
     fn finish(&self, state: JobState, error: Option<String>) {
         let mut p = lock(&self.progress);
-        let flushed = p.results.take().map_or(Ok(()), |mut f| f.flush());
+        let hand = p.hand.clone();
+        let flushed = match p.results.take() {
+            None => Ok(()),
+            Some(Results::File(mut f)) => f.flush().map_err(|e| e.to_string()),
+            Some(Results::Store(r)) => r.finish(state, error.as_deref(), hand.as_ref(), p.done),
+        };
         let (state, error) = match flushed {
-            Err(e) if state == JobState::Done => (JobState::Failed, Some(e.to_string())),
+            Err(e) if state == JobState::Done => (JobState::Failed, Some(e)),
             _ => (state, error),
         };
         p.state = state;
@@ -283,13 +318,25 @@ impl Run {
     }
 }
 
+/// The writer of a download in `layout` (`None`: native lines as they
+/// are). Only BVH uses the hand, and it is there: BVH waits for the end.
+pub fn download_writer(
+    layout: Layout,
+    camera: &Camera,
+    hand: Option<HandGeometry>,
+    times: &[f64],
+) -> Option<RecordingWriter> {
+    (layout != Layout::Native)
+        .then(|| RecordingWriter::new(layout, camera, &hand.unwrap_or_default(), times))
+}
+
 /// Chunks of a converted download, sent as they fill.
 const DOWNLOAD_CHUNK: usize = 64 * 1024;
 
 /// A job's result file read line by line on a blocking thread from frame
 /// `from` on, and written in another layout (`None`: as it is), a few
 /// chunks ahead of the reader.
-fn convert_streaming(
+pub fn convert_streaming(
     file: impl std::io::Read + Send + 'static,
     from: usize,
     writer: Option<RecordingWriter>,
@@ -344,16 +391,16 @@ fn append_line(job: &Job, descriptor: &Descriptor) -> Result<(), ApiError> {
         .results
         .as_mut()
         .ok_or_else(|| ApiError::Internal(format!("job {} has no open results", job.id)))?;
-    results
-        .write_all(&line)
-        .map_err(|e| ApiError::Internal(format!("job {} results: {e}", job.id)))?;
+    results.write_line(&line)?;
     p.result_bytes = total;
     Ok(())
 }
 
 impl Drop for Job {
     fn drop(&mut self) {
-        let _ = std::fs::remove_file(&self.path);
+        if let Some(path) = &self.path {
+            let _ = std::fs::remove_file(path);
+        }
     }
 }
 
@@ -375,6 +422,12 @@ fn step(job: Arc<Job>, mut run: Run, lane: Arc<Lane>) {
         }
         lock(&job.progress).done += 1;
     }
+    if let Err(e) = report_progress(&job) {
+        return job.finish(JobState::Failed, Some(e.to_string()));
+    }
+    if job.cancelled.load(Ordering::Relaxed) {
+        return;
+    }
     if run.next == work {
         for d in run.combined() {
             if let Err(e) = append_line(&job, &d) {
@@ -392,6 +445,19 @@ fn step(job: Arc<Job>, mut run: Run, lane: Arc<Lane>) {
     ) {
         job.finish(JobState::Failed, Some(e.to_string()));
     }
+}
+
+/// Tells the store how far a job taken from the shared queue is; a job
+/// whose lease was lost (deleted, or taken again elsewhere) is cancelled.
+fn report_progress(job: &Job) -> Result<(), ApiError> {
+    let mut p = lock(&job.progress);
+    let done = p.done;
+    if let Some(Results::Store(r)) = p.results.as_mut()
+        && !r.report(done)?
+    {
+        job.cancelled.store(true, Ordering::Relaxed);
+    }
+    Ok(())
 }
 
 /// A new result file, readable by this user only.
@@ -452,6 +518,32 @@ impl JobRegistry {
         pool: &WorkerPool,
         share: Share,
     ) -> Result<Arc<Job>, ApiError> {
+        let id = uuid::Uuid::new_v4().simple().to_string();
+        let path = self.limits.dir.join(format!("glovetrack-job-{id}.jsonl"));
+        self.run(id, input, pool, Some(share), || {
+            create_results(&path).map(|f| (Results::File(f), Some(path.clone())))
+        })
+    }
+
+    /// Runs a job taken from the shared queue, its results going to the store.
+    pub fn run_taken(
+        &self,
+        id: String,
+        input: JobInput,
+        pool: &WorkerPool,
+        results: super::queue::StoredResults,
+    ) -> Result<Arc<Job>, ApiError> {
+        self.run(id, input, pool, None, || Ok((Results::Store(results), None)))
+    }
+
+    fn run(
+        &self,
+        id: String,
+        input: JobInput,
+        pool: &WorkerPool,
+        share: Option<Share>,
+        results: impl FnOnce() -> Result<(Results, Option<PathBuf>), ApiError>,
+    ) -> Result<Arc<Job>, ApiError> {
         let mut jobs = lock(&self.jobs);
         self.check_frames(input.frames.len())?;
         if jobs.len() >= self.limits.max_jobs {
@@ -472,9 +564,7 @@ impl JobRegistry {
                 }
             }
         }
-        let id = uuid::Uuid::new_v4().simple().to_string();
-        let path = self.limits.dir.join(format!("glovetrack-job-{id}.jsonl"));
-        let results = create_results(&path)?;
+        let (results, path) = results()?;
         let run = Run {
             tracker: input.tracker,
             passes: (input.smoothing == Smoothing::Passes).then(|| Passes {
@@ -520,6 +610,25 @@ impl JobRegistry {
         jobs.insert(id, job.clone());
         metrics::gauge!("glovetrack_jobs").set(jobs.len() as f64);
         Ok(job)
+    }
+
+    /// Ids of the jobs taken from the shared queue that still run here.
+    pub fn running_taken(&self) -> Vec<String> {
+        lock(&self.jobs)
+            .values()
+            .filter(|j| j.path.is_none() && lock(&j.progress).finished.is_none())
+            .map(|j| j.id.clone())
+            .collect()
+    }
+
+    /// Stops jobs another replica took again (this one's lease ran out).
+    pub fn cancel(&self, ids: &[String]) {
+        let mut jobs = lock(&self.jobs);
+        for id in ids {
+            if let Some(job) = jobs.remove(id) {
+                job.cancelled.store(true, Ordering::Relaxed);
+            }
+        }
     }
 
     pub fn get(&self, id: &str) -> Result<Arc<Job>, ApiError> {

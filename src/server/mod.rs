@@ -34,6 +34,7 @@ pub mod extract;
 pub mod images;
 pub mod jobs;
 pub mod openapi;
+pub mod queue;
 mod routes;
 pub mod schemas;
 pub mod sessions;
@@ -59,7 +60,10 @@ pub struct App {
     /// The tokens of `--token-file`; without it the API is open.
     pub tokens: Option<Tokens>,
     pub sessions: SessionRegistry,
+    /// Jobs run here: all of them, or with a store those taken from the queue.
     pub jobs: JobRegistry,
+    /// The shared job queue, with a store.
+    pub queue: Option<queue::JobQueue>,
     pub pool: Arc<WorkerPool>,
     pub metrics: PrometheusHandle,
     /// Cancelled when the service begins to shut down.
@@ -104,8 +108,12 @@ impl App {
             );
         }
         let pool = WorkerPool::start(config.worker_threads(), config.worker_queue_depth);
+        let queue = store
+            .clone()
+            .map(|s| queue::JobQueue::new(s, config.job_retention(), config.max_jobs));
         Ok(Arc::new(App {
             tokens,
+            queue,
             sessions: SessionRegistry::new(
                 config.max_sessions,
                 config.session_queue_depth,
@@ -198,8 +206,39 @@ async fn keep_store(state: AppState, store: Arc<Store>) {
             store.hand_over(&id).await;
         }
     });
-    tokio::join!(writes, renewals, handovers);
+    let jobs = async {
+        let Some(queue) = &state.queue else { return };
+        // At most as many jobs at once as the pool runs in the background.
+        let cap = state.pool.background_capacity();
+        let mut tick = tokio::time::interval(JOB_POLL);
+        loop {
+            tick.tick().await;
+            let running = state.jobs.running_taken();
+            let lost = queue.renew(&running).await.unwrap_or_default();
+            state.jobs.cancel(&lost);
+            let _ = queue.requeue_orphans().await;
+            for _ in running.len().saturating_sub(lost.len())..cap {
+                match queue.take().await {
+                    Ok(Some((id, input))) => {
+                        let results = queue.results(&id);
+                        if let Err(e) = state.jobs.run_taken(id.clone(), input, &state.pool, results) {
+                            tracing::warn!(job = %id, error = %e, "a job taken from the queue did not start");
+                        }
+                    }
+                    Ok(None) => break,
+                    Err(e) => {
+                        tracing::debug!(error = %e, "no job taken");
+                        break;
+                    }
+                }
+            }
+        }
+    };
+    tokio::join!(writes, renewals, handovers, jobs);
 }
+
+/// How often a replica looks for queued jobs and renews its jobs' leases.
+const JOB_POLL: Duration = Duration::from_millis(200);
 
 /// On shutdown with a store: writes the last snapshots and lets go of the
 /// leases, so other replicas take the sessions over at once.

@@ -34,7 +34,8 @@ use super::sessions::SessionSettings;
 /// Version of the snapshot format; a snapshot of another version is not restored.
 pub const SNAPSHOT_VERSION: u32 = 1;
 
-const PREFIX: &str = "glovetrack:";
+/// The prefix of every key.
+pub const PREFIX: &str = "glovetrack:";
 
 /// How to reach the store and how long its promises last.
 #[derive(Clone, Debug)]
@@ -114,13 +115,15 @@ impl Snapshot {
 /// Decodes on a thread of its own, boxed: the tracker is large, and its
 /// derived deserializers, unoptimised in debug builds, need more stack than
 /// a runtime thread has.
-async fn decode_off_runtime(bytes: Vec<u8>) -> Result<Box<Snapshot>, String> {
+pub async fn decode_off_runtime<T: Send + 'static>(
+    decode: impl FnOnce() -> Result<Box<T>, String> + Send + 'static,
+) -> Result<Box<T>, String> {
     let (done, result) = tokio::sync::oneshot::channel();
     std::thread::Builder::new()
         .name("glovetrack-restore".into())
         .stack_size(DECODE_STACK)
         .spawn(move || {
-            let _ = done.send(Snapshot::decode(&bytes).map(Box::new));
+            let _ = done.send(decode());
         })
         .map_err(|e| format!("cannot start a thread to read it: {e}"))?;
     result
@@ -270,6 +273,16 @@ impl Store {
         }))
     }
 
+    /// A handle on the shared connection.
+    pub fn connection(&self) -> ConnectionManager {
+        self.conn.clone()
+    }
+
+    /// The client, for connections of their own (pub/sub, fitting threads).
+    pub fn client(&self) -> &redis::Client {
+        &self.client
+    }
+
     /// Whether the last exchange with the store succeeded.
     pub fn is_reachable(&self) -> bool {
         self.reachable.load(Ordering::Relaxed)
@@ -364,7 +377,7 @@ impl Store {
         }
         // Read again: the old owner may have saved once more before its lease ran out.
         let bytes = self.load(id).await?.unwrap_or(bytes);
-        let snapshot = decode_off_runtime(bytes)
+        let snapshot = decode_off_runtime(move || Snapshot::decode(&bytes).map(Box::new))
             .await
             .map_err(|e| StoreError::Corrupt(id.into(), e))?;
         metrics::counter!("glovetrack_sessions_taken_over_total").increment(1);

@@ -148,6 +148,11 @@ impl WorkerPool {
     }
 
     /// A new, empty lane of work that waits for live work (a job).
+    /// How many background lanes run at once.
+    pub fn background_capacity(&self) -> usize {
+        lock(&self.shared.ready).max_background
+    }
+
     pub fn background_lane(&self, depth: usize) -> Arc<Lane> {
         self.new_lane(depth, true)
     }

@@ -26,7 +26,8 @@ const MAX_DISAGREEMENT: f64 = 0.05;
 const SETTLING_FRAMES: f64 = 10.0;
 
 /// How much of a recording each frame's estimate draws on.
-#[derive(Copy, Clone, Debug, Default, PartialEq, Eq)]
+#[derive(Copy, Clone, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Smoothing {
     /// Only the frames up to it, as a live session sees them.
     Causal,

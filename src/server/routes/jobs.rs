@@ -96,15 +96,19 @@ pub async fn create_sequence_job(
     };
     app.jobs.check_frames(sequence.frames.len())?;
     let input = job_input(sequence, &parts, &app, options.smoothing()?)?;
-    let share = app.shares.jobs.take(&client)?;
-    let job = app.jobs.start(input, &app.pool, share)?;
-    let location = format!("/v1/jobs/{}", job.id);
+    let id = match &app.queue {
+        // Any replica's workers may take it.
+        Some(queue) => queue.submit(&input).await?,
+        None => {
+            let share = app.shares.jobs.take(&client)?;
+            app.jobs.start(input, &app.pool, share)?.id.clone()
+        }
+    };
+    let location = format!("/v1/jobs/{id}");
     Ok((
         StatusCode::ACCEPTED,
         [(header::LOCATION, location)],
-        Json(JobCreated {
-            job: job.id.clone(),
-        }),
+        Json(JobCreated { job: id }),
     ))
 }
 
@@ -213,7 +217,10 @@ pub async fn get_job(
     State(app): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<Json<JobStatus>, ApiError> {
-    Ok(Json(app.jobs.get(&id)?.status()))
+    match &app.queue {
+        Some(queue) => Ok(Json(queue.status(&id).await?)),
+        None => Ok(Json(app.jobs.get(&id)?.status())),
+    }
 }
 
 /// Cancel a job and forget it.
@@ -226,7 +233,14 @@ pub async fn delete_job(
     State(app): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<StatusCode, ApiError> {
-    app.jobs.remove(&id)?;
+    match &app.queue {
+        Some(queue) => {
+            queue.delete(&id).await?;
+            // Stopped here at once if it runs here; elsewhere at its next write.
+            app.jobs.cancel(std::slice::from_ref(&id));
+        }
+        None => app.jobs.remove(&id)?,
+    }
     Ok(StatusCode::NO_CONTENT)
 }
 
@@ -264,8 +278,11 @@ pub async fn get_job_descriptors(
     Path(id): Path<String>,
     Query(options): Query<DownloadOptions>,
 ) -> Result<impl IntoResponse, ApiError> {
-    let job = app.jobs.get(&id)?;
     let from = options.from.map(|f| f as usize);
-    let (media_type, body) = job.download(options.layout.unwrap_or_default(), from)?;
+    let layout = options.layout.unwrap_or_default();
+    let (media_type, body) = match &app.queue {
+        Some(queue) => queue.download(&id, layout, from).await?,
+        None => app.jobs.get(&id)?.download(layout, from)?,
+    };
     Ok(([(header::CONTENT_TYPE, media_type)], body))
 }
