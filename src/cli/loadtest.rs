@@ -303,7 +303,8 @@ impl Drive {
 /// What became of one session's frames.
 struct Outcome {
     result: SessionResult,
-    /// Indices of the frames sent.
+    /// Indices of the frames sent that the session took in (not those a
+    /// failover lost).
     sent: Vec<u64>,
     /// Joints received after a reconnection, by frame index.
     resumed: Vec<(u64, Joints)>,
@@ -316,6 +317,7 @@ async fn drive_session(drive: Drive) -> Result<Outcome, String> {
     let mut socket = Some(socket);
     let mut result = SessionResult::default();
     let mut resumed_joints = Vec::new();
+    // The frames sent that the session took in (as far as is known).
     let mut sent_frames = Vec::new();
     // (seq, frame index, sent at) of the frames not yet answered.
     let mut in_flight: VecDeque<(u64, u64, Instant)> = VecDeque::new();
@@ -344,9 +346,12 @@ async fn drive_session(drive: Drive) -> Result<Outcome, String> {
                 }
             };
             result.reconnects.push(lost_at.elapsed());
-            // Every frame sent and not dropped was tracked before, or lost.
+            // Every frame sent and not dropped was tracked before, or lost:
+            // the session holds the first `held` of them.
             let held = hello["frames"].as_u64().unwrap_or(0);
             result.lost = result.sent.saturating_sub(held + result.dropped);
+            let kept = (held + result.dropped) as usize;
+            sent_frames.truncate(kept);
             // The frames still in flight will never be answered.
             in_flight.clear();
             reconnected = true;
@@ -426,7 +431,7 @@ type Joints = [[f64; 3]; 21];
 /// frame (mean joint distance, mm).
 #[derive(Default)]
 struct Comparison {
-    /// From a run here on the very frames the session was sent, without
+    /// From a run here on the very frames the session took in, without
     /// the failover: what the failover itself cost.
     failover: Vec<f64>,
     /// From a run here on every frame, none skipped while reconnecting:

@@ -192,7 +192,10 @@ async fn keep_store(state: AppState, store: Arc<Store>) {
         loop {
             tick.tick().await;
             match store.renew(&state.sessions.ids()).await {
-                Ok(lost) => state.sessions.moved(&lost),
+                Ok(renewed) => {
+                    state.sessions.moved(&renewed.lost);
+                    state.sessions.snapshot_again(&renewed.taken_back);
+                }
                 Err(e) => tracing::warn!(error = %e, "the leases were not renewed"),
             }
         }

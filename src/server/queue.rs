@@ -164,6 +164,10 @@ fn unreachable(e: redis::RedisError) -> ApiError {
     ApiError::Unavailable(format!("the store is unreachable: {e}"))
 }
 
+fn unavailable(e: super::store::StoreError) -> ApiError {
+    ApiError::Unavailable(e.to_string())
+}
+
 impl JobQueue {
     pub fn new(store: Arc<Store>, retention: Duration, max_queued: usize) -> JobQueue {
         JobQueue {
@@ -193,7 +197,7 @@ impl JobQueue {
         .map_err(|e| ApiError::Internal(e.to_string()))?;
         let times: Vec<f64> = input.frames.iter().map(|(t, _)| *t).collect();
         let work = input.frames.len() * if input.smoothing == Smoothing::Passes { 2 } else { 1 };
-        let queued: i64 = self
+        let queued: i64 = self.store.call(self
             .scripts
             .submit
             .key(queue_key())
@@ -206,9 +210,9 @@ impl JobQueue {
             .arg(serde_json::to_string(input.tracker.camera()).unwrap_or_default())
             .arg(serde_json::to_string(&times).unwrap_or_default())
             .arg(self.max_queued)
-            .invoke_async(&mut self.store.connection())
+            .invoke_async(&mut self.store.connection()))
             .await
-            .map_err(unreachable)?;
+            .map_err(unavailable)?;
         if queued == 0 {
             return Err(ApiError::Unavailable(format!(
                 "the shared queue holds its maximum of {} jobs; try again shortly",
@@ -221,7 +225,7 @@ impl JobQueue {
 
     /// Takes the next queued job for this replica, with its input.
     pub async fn take(&self) -> Result<Option<(String, JobInput)>, ApiError> {
-        let id: Option<String> = self
+        let id: Option<String> = self.store.call(self
             .scripts
             .take
             .key(queue_key())
@@ -229,15 +233,15 @@ impl JobQueue {
             .arg(&self.store.config.replica)
             .arg(self.store.config.lease.as_millis() as u64)
             .arg(PREFIX)
-            .invoke_async(&mut self.store.connection())
+            .invoke_async(&mut self.store.connection()))
             .await
-            .map_err(unreachable)?;
+            .map_err(unavailable)?;
         let Some(id) = id else { return Ok(None) };
-        let bytes: Option<Vec<u8>> = redis::cmd("GET")
+        let bytes: Option<Vec<u8>> = self.store.call(redis::cmd("GET")
             .arg(input_key(&id))
-            .query_async(&mut self.store.connection())
+            .query_async(&mut self.store.connection()))
             .await
-            .map_err(unreachable)?;
+            .map_err(unavailable)?;
         let decoded = match bytes {
             Some(bytes) => decode_off_runtime(move || {
                 serde_json::from_slice::<StoredInput>(&bytes)
@@ -294,10 +298,10 @@ impl JobQueue {
         }
         call.arg(&self.store.config.replica)
             .arg(self.store.config.lease.as_millis() as u64);
-        let lost: Vec<usize> = call
-            .invoke_async(&mut self.store.connection())
+        let lost: Vec<usize> = self.store.call(call
+            .invoke_async(&mut self.store.connection()))
             .await
-            .map_err(unreachable)?;
+            .map_err(unavailable)?;
         Ok(lost
             .into_iter()
             .filter_map(|i| ids.get(i.wrapping_sub(1)).cloned())
@@ -306,7 +310,7 @@ impl JobQueue {
 
     /// Queues again every job whose worker is gone; returns how many.
     pub async fn requeue_orphans(&self) -> Result<usize, ApiError> {
-        let n: usize = self
+        let n: usize = self.store.call(self
             .scripts
             .requeue
             .key(taken_key())
@@ -314,9 +318,9 @@ impl JobQueue {
             .arg(PREFIX)
             .arg(MAX_ATTEMPTS)
             .arg(self.retention.as_millis().max(1) as u64)
-            .invoke_async(&mut self.store.connection())
+            .invoke_async(&mut self.store.connection()))
             .await
-            .map_err(unreachable)?;
+            .map_err(unavailable)?;
         if n > 0 {
             tracing::info!(jobs = n, "queued again the jobs of a worker that stopped");
             metrics::counter!("glovetrack_jobs_requeued_total").increment(n as u64);
@@ -325,14 +329,14 @@ impl JobQueue {
     }
 
     async fn meta(&self, id: &str) -> Result<Meta, ApiError> {
-        let fields: Vec<Option<String>> = redis::cmd("HMGET")
+        let fields: Vec<Option<String>> = self.store.call(redis::cmd("HMGET")
             .arg(meta_key(id))
             .arg(&[
                 "state", "frames", "work", "done", "error", "chunks", "camera", "times", "hand",
             ])
-            .query_async(&mut self.store.connection())
+            .query_async(&mut self.store.connection()))
             .await
-            .map_err(unreachable)?;
+            .map_err(unavailable)?;
         let field = |i: usize| fields.get(i).cloned().flatten();
         let number = |i: usize| field(i).and_then(|v| v.parse::<usize>().ok()).unwrap_or(0);
         let state = match field(0).as_deref() {
@@ -435,7 +439,7 @@ impl JobQueue {
     /// Deletes a job wherever it is (a worker running it stops at its next
     /// write); 404 if there is none.
     pub async fn delete(&self, id: &str) -> Result<(), ApiError> {
-        let existed: i64 = self
+        let existed: i64 = self.store.call(self
             .scripts
             .delete
             .key(meta_key(id))
@@ -445,9 +449,9 @@ impl JobQueue {
             .key(taken_key())
             .key(queue_key())
             .arg(id)
-            .invoke_async(&mut self.store.connection())
+            .invoke_async(&mut self.store.connection()))
             .await
-            .map_err(unreachable)?;
+            .map_err(unavailable)?;
         if existed == 0 {
             return Err(ApiError::NotFound(format!("no job {id:?}")));
         }

@@ -236,9 +236,13 @@ impl Session {
     fn stage_snapshot(&self, tracker: &Tracker, progress: &Progress) {
         if let Some(store) = &self.store
             && tracker.frames() % self.snapshot_every == 0
-            && let Some(bytes) = self.snapshot(tracker, progress)
         {
-            store.stage(&self.id, bytes);
+            let start = Instant::now();
+            if let Some(bytes) = self.snapshot(tracker, progress) {
+                metrics::histogram!("glovetrack_snapshot_encode_seconds")
+                    .record(start.elapsed().as_secs_f64());
+                store.stage(&self.id, bytes);
+            }
         }
     }
 
@@ -654,6 +658,19 @@ impl SessionRegistry {
         for id in ids {
             if self.depart(id, Departure::Moved).is_some() {
                 tracing::info!(session = %id, "another replica holds the session now");
+            }
+        }
+    }
+
+    /// Stages a snapshot of each of these sessions now (the store lost them).
+    pub fn snapshot_again(&self, ids: &[String]) {
+        for id in ids {
+            if let Ok(session) = self.get(id)
+                && let Some(store) = &session.store
+                && let Some(bytes) =
+                    session.snapshot(&lock(&session.tracker), &lock(&session.progress))
+            {
+                store.stage(id, bytes);
             }
         }
     }

@@ -145,10 +145,22 @@ pub fn unix_now() -> f64 {
 pub enum StoreError {
     #[error("the store is unreachable: {0}")]
     Unreachable(#[from] redis::RedisError),
+    #[error("the store did not answer within {0:?}")]
+    Timeout(Duration),
     #[error("session {0:?} is held by replica {1:?}")]
     Held(String, String),
     #[error("the snapshot of session {0:?} cannot be read: {1}")]
     Corrupt(String, String),
+}
+
+/// What a renewal found.
+#[derive(Debug, Default)]
+pub struct Renewed {
+    /// Sessions another replica holds now, or deleted.
+    pub lost: Vec<String>,
+    /// Sessions whose lease was gone and is ours again: the store lost its
+    /// state, so their snapshots must be written again.
+    pub taken_back: Vec<String>,
 }
 
 /// What became of a save.
@@ -178,15 +190,20 @@ redis.call('SET', KEYS[1], ARGV[1], 'PX', ARGV[4])
 redis.call('SET', KEYS[2], ARGV[2], 'PX', ARGV[3])
 return 1";
 
-/// Renews the leases (and snapshot TTLs) we own; answers 1 or 0 per session.
+/// Renews the leases (and snapshot TTLs) we own, and takes back leases
+/// that are gone (the store restarted empty): 1 kept, 2 taken back (its
+/// snapshot must be written again), 0 lost, per session.
 const RENEW: &str = r"
 local kept = {}
-for i = 1, #KEYS, 2 do
+for i = 1, #KEYS, 3 do
   local owner = redis.call('GET', KEYS[i])
   if owner == ARGV[1] then
     redis.call('PEXPIRE', KEYS[i], ARGV[2])
     redis.call('PEXPIRE', KEYS[i + 1], ARGV[3])
     kept[#kept + 1] = 1
+  elseif not owner and redis.call('EXISTS', KEYS[i + 2]) == 0 then
+    redis.call('SET', KEYS[i], ARGV[1], 'PX', ARGV[2])
+    kept[#kept + 1] = 2
   else
     kept[#kept + 1] = 0
   end
@@ -250,11 +267,16 @@ impl Store {
     /// Connects; fails if the store does not answer.
     pub async fn connect(config: StoreConfig) -> Result<Arc<Store>, StoreError> {
         let client = redis::Client::open(config.url.as_str())?;
+        // Calls fail fast while the store is away (each is also bounded by
+        // the timeout); the manager keeps reconnecting in the background.
         let manager = redis::aio::ConnectionManagerConfig::new()
             .set_connection_timeout(Some(config.timeout))
-            .set_response_timeout(Some(config.timeout));
+            .set_response_timeout(Some(config.timeout))
+            .set_number_of_retries(1)
+            .set_max_delay(Duration::from_millis(500));
         let mut conn = ConnectionManager::new_with_config(client.clone(), manager).await?;
         let _: String = redis::cmd("PING").query_async(&mut conn).await?;
+        metrics::gauge!("glovetrack_store_reachable").set(1.0);
         Ok(Arc::new(Store {
             client,
             conn,
@@ -288,7 +310,19 @@ impl Store {
         self.reachable.load(Ordering::Relaxed)
     }
 
-    fn note<T>(&self, result: redis::RedisResult<T>) -> Result<T, StoreError> {
+    /// Runs one call within the store timeout, noting whether the store answered.
+    pub async fn call<T>(
+        &self,
+        call: impl Future<Output = redis::RedisResult<T>>,
+    ) -> Result<T, StoreError> {
+        let result = match tokio::time::timeout(self.config.timeout, call).await {
+            Ok(result) => result.map_err(StoreError::from),
+            Err(_) => Err(StoreError::Timeout(self.config.timeout)),
+        };
+        self.note(result)
+    }
+
+    fn note<T>(&self, result: Result<T, StoreError>) -> Result<T, StoreError> {
         let ok = result.is_ok();
         if self.reachable.swap(ok, Ordering::Relaxed) != ok {
             if ok {
@@ -301,7 +335,7 @@ impl Store {
         if !ok {
             metrics::counter!("glovetrack_store_errors_total").increment(1);
         }
-        Ok(result?)
+        result
     }
 
     /// Lifetime of the heartbeat: a replica silent this long counts as dead
@@ -329,7 +363,7 @@ impl Store {
 
     /// Takes the lease of a new or orphaned session.
     pub async fn claim(&self, id: &str) -> Result<(), StoreError> {
-        let answer: redis::Value = self.note(
+        let answer: redis::Value = self.call(
             self.scripts
                 .claim
                 .key(lease_key(id))
@@ -338,8 +372,7 @@ impl Store {
                 .arg(Self::ms(self.config.lease))
                 .arg(format!("{PREFIX}alive:"))
                 .invoke_async(&mut self.conn.clone())
-                .await,
-        )?;
+                ).await?;
         match answer {
             redis::Value::Int(1) => Ok(()),
             redis::Value::Int(_) => Err(StoreError::Held(id.into(), "none: deleted".into())),
@@ -385,13 +418,12 @@ impl Store {
     }
 
     async fn ask_handover(&self, owner: &str, id: &str) -> Result<(), StoreError> {
-        let _: i64 = self.note(
+        let _: i64 = self.call(
             redis::cmd("PUBLISH")
                 .arg(handover_channel(owner))
                 .arg(id)
                 .query_async(&mut self.conn.clone())
-                .await,
-        )?;
+                ).await?;
         Ok(())
     }
 
@@ -434,28 +466,26 @@ impl Store {
     }
 
     async fn load(&self, id: &str) -> Result<Option<Vec<u8>>, StoreError> {
-        self.note(
+        self.call(
             redis::cmd("GET")
                 .arg(session_key(id))
                 .query_async(&mut self.conn.clone())
-                .await,
-        )
+                ).await
     }
 
     /// Whether the store has a snapshot of the session.
     pub async fn exists(&self, id: &str) -> Result<bool, StoreError> {
-        self.note(
+        self.call(
             redis::cmd("EXISTS")
                 .arg(session_key(id))
                 .query_async(&mut self.conn.clone())
-                .await,
-        )
+                ).await
     }
 
     /// Writes a snapshot now (a new session's first).
     pub async fn save(&self, id: &str, snapshot: &[u8]) -> Result<Saved, StoreError> {
         let start = Instant::now();
-        let kept: i64 = self.note(
+        let kept: i64 = self.call(
             self.scripts
                 .save
                 .key(lease_key(id))
@@ -466,8 +496,7 @@ impl Store {
                 .arg(Self::ms(self.config.idle))
                 .arg(Self::ms(self.config.lease))
                 .invoke_async(&mut self.conn.clone())
-                .await,
-        )?;
+                ).await?;
         metrics::histogram!("glovetrack_snapshot_write_seconds")
             .record(start.elapsed().as_secs_f64());
         metrics::counter!("glovetrack_snapshot_bytes_total").increment(snapshot.len() as u64);
@@ -533,56 +562,53 @@ impl Store {
         !self.pending.lock().unwrap_or_else(|e| e.into_inner()).is_empty()
     }
 
-    /// Renews this replica's heartbeat and the leases of `ids`; returns
-    /// those no longer ours.
-    pub async fn renew(&self, ids: &[String]) -> Result<Vec<String>, StoreError> {
-        let _: () = self.note(
+    /// Renews this replica's heartbeat and the leases of `ids`.
+    pub async fn renew(&self, ids: &[String]) -> Result<Renewed, StoreError> {
+        let _: () = self.call(
             redis::cmd("SET")
                 .arg(alive_key(&self.config.replica))
                 .arg(1)
                 .arg("PX")
                 .arg(Self::ms(self.heartbeat()))
                 .query_async(&mut self.conn.clone())
-                .await,
-        )?;
-        let mut lost = Vec::new();
+                ).await?;
+        let mut renewed = Renewed::default();
         for chunk in ids.chunks(256) {
             let mut call = self.scripts.renew.prepare_invoke();
             for id in chunk {
-                call.key(lease_key(id)).key(session_key(id));
+                call.key(lease_key(id)).key(session_key(id)).key(gone_key(id));
             }
             call.arg(&self.config.replica)
                 .arg(Self::ms(self.config.lease))
                 .arg(Self::ms(self.config.idle));
-            let kept: Vec<i64> = self.note(call.invoke_async(&mut self.conn.clone()).await)?;
-            lost.extend(
-                chunk
-                    .iter()
-                    .zip(kept)
-                    .filter(|(_, k)| *k == 0)
-                    .map(|(id, _)| id.clone()),
-            );
+            let kept: Vec<i64> = self.call(call.invoke_async(&mut self.conn.clone())).await?;
+            for (id, k) in chunk.iter().zip(kept) {
+                match k {
+                    0 => renewed.lost.push(id.clone()),
+                    2 => renewed.taken_back.push(id.clone()),
+                    _ => {}
+                }
+            }
         }
-        Ok(lost)
+        Ok(renewed)
     }
 
     /// Lets go of a session's lease (its snapshot stays for the next owner).
     pub async fn release(&self, id: &str) -> Result<(), StoreError> {
-        let _: i64 = self.note(
+        let _: i64 = self.call(
             self.scripts
                 .release
                 .key(lease_key(id))
                 .arg(&self.config.replica)
                 .invoke_async(&mut self.conn.clone())
-                .await,
-        )?;
+                ).await?;
         Ok(())
     }
 
     /// Deletes a session's snapshot and lease for good.
     pub async fn delete(&self, id: &str) -> Result<(), StoreError> {
         self.unstage(id);
-        let _: i64 = self.note(
+        let _: i64 = self.call(
             self.scripts
                 .delete
                 .key(lease_key(id))
@@ -590,16 +616,17 @@ impl Store {
                 .key(gone_key(id))
                 .arg(Self::ms(self.config.idle))
                 .invoke_async(&mut self.conn.clone())
-                .await,
-        )?;
+                ).await?;
         Ok(())
     }
 
     /// Checks the store answers (for `/readyz`).
     pub async fn ping(&self) -> bool {
-        let answer: redis::RedisResult<String> =
-            redis::cmd("PING").query_async(&mut self.conn.clone()).await;
-        self.note(answer).is_ok()
+        let mut conn = self.conn.clone();
+        let answer: Result<String, _> = self
+            .call(redis::cmd("PING").query_async(&mut conn))
+            .await;
+        answer.is_ok()
     }
 }
 

@@ -68,4 +68,35 @@ fn describe() {
     describe_gauge!("glovetrack_jobs", "Jobs held (queued, running or finished)");
     describe_counter!("glovetrack_jobs_total", "Finished jobs by outcome");
     describe_counter!("glovetrack_errors_total", "Error answers by kind");
+    describe_gauge!(
+        "glovetrack_store_reachable",
+        "1 while the shared store answers, 0 while it does not (with --store)"
+    );
+    describe_counter!(
+        "glovetrack_store_errors_total",
+        "Calls to the shared store that failed"
+    );
+    describe_histogram!(
+        "glovetrack_snapshot_encode_seconds",
+        Unit::Seconds,
+        "Time to encode one session snapshot (on the fitting thread)"
+    );
+    describe_histogram!(
+        "glovetrack_snapshot_write_seconds",
+        Unit::Seconds,
+        "Time to write one session snapshot to the store"
+    );
+    describe_counter!(
+        "glovetrack_snapshot_bytes_total",
+        Unit::Bytes,
+        "Bytes of session snapshots written"
+    );
+    describe_counter!(
+        "glovetrack_sessions_taken_over_total",
+        "Sessions this replica carried on from another's snapshot"
+    );
+    describe_counter!(
+        "glovetrack_jobs_requeued_total",
+        "Jobs queued again because their worker stopped"
+    );
 }

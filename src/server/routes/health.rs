@@ -25,16 +25,25 @@ pub struct Readiness {
     pub status: &'static str,
 }
 
-/// Readiness: 200 while the service takes work, 503 once it has begun to
-/// shut down (a balancer should send new work elsewhere).
+/// Readiness: 200 while the service takes work; 503 once it has begun to
+/// shut down (a balancer should send new work elsewhere), or while its
+/// shared store does not answer.
 #[utoipa::path(get, path = "/readyz", tag = "operations",
     responses(
         (status = 200, description = "The service takes work", body = Readiness),
-        (status = 503, description = "The service is shutting down", body = Problem, content_type = "application/problem+json",
+        (status = 503, description = "The service is shutting down, or its store is unreachable", body = Problem, content_type = "application/problem+json",
             headers(("Retry-After" = u32, description = "Seconds to wait")))))]
 pub async fn get_readyz(State(app): State<AppState>) -> Result<Json<Readiness>, ApiError> {
     if app.shutdown.is_cancelled() {
-        return Err(ApiError::Unavailable("the service is shutting down".into()));
+        return Err(ApiError::Unavailable(
+            "the service is shutting down and hands its sessions over".into(),
+        ));
+    }
+    if let Some(store) = app.sessions.store()
+        && !store.ping().await
+    {
+        // Tracking goes on here, but sessions cannot move and jobs cannot be queued.
+        return Err(ApiError::Unavailable("the shared store is unreachable".into()));
     }
     Ok(Json(Readiness { status: "ready" }))
 }

@@ -1,0 +1,172 @@
+#!/usr/bin/env bash
+# Three replicas sharing one Redis, behind nginx (docker/nginx.conf), all on
+# loopback, with the real servers: installs Debian's redis-server and
+# nginx-light when they are missing. Then:
+#   1. 20 sessions stream a noisy sequence; one replica is killed with
+#      SIGKILL mid-stream; every client reconnects through nginx and
+#      finishes; the resumed sessions must agree with runs that were never
+#      interrupted.
+#   2. A smoothed job's worker is killed; the job is taken again and done.
+#   3. Redis is restarted under load: tracking goes on, /readyz and the
+#      metrics say the store is unreachable meanwhile, and afterwards a
+#      killed replica's sessions still move.
+# Usage: .ci/cluster-checks.sh target/release/glovetrack
+set -euo pipefail
+cd "$(dirname "$0")/.."
+BIN="$(realpath "$1")"
+
+if ! command -v redis-server >/dev/null || ! command -v nginx >/dev/null; then
+  SUDO=""
+  if [ "$(id -u)" != 0 ]; then SUDO="sudo"; fi
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq redis-server nginx-light >/dev/null
+fi
+export PATH="$PATH:/usr/sbin"
+
+WORK="$(mktemp -d)"
+REDIS_PORT=16390
+NGINX_PORT=18100
+replica_port() { echo $((18100 + $1)); }
+pids=()
+cleanup() {
+  for p in "${pids[@]}"; do kill -9 "$p" 2>/dev/null || true; done
+  [ -f "$WORK/nginx.pid" ] && kill "$(cat "$WORK/nginx.pid")" 2>/dev/null || true
+  redis-cli -p $REDIS_PORT shutdown nosave >/dev/null 2>&1 || true
+  rm -rf "$WORK"
+}
+trap cleanup EXIT
+
+start_redis() {
+  redis-server --port $REDIS_PORT --bind 127.0.0.1 --save '' --appendonly no \
+    --daemonize yes --logfile "$WORK/redis.log" --dir "$WORK"
+  for _ in $(seq 50); do redis-cli -p $REDIS_PORT ping >/dev/null 2>&1 && return; sleep 0.1; done
+  echo "redis did not start"; exit 1
+}
+
+declare -A replica_pid
+start_replica() {
+  local n=$1
+  GLOVETRACK_LOG_JSON=true "$BIN" serve --addr "127.0.0.1:$(replica_port "$n")" \
+    --store "redis://127.0.0.1:$REDIS_PORT/" --replica "r$n" --trusted-proxies 127.0.0.1 \
+    --job-dir "$WORK" >"$WORK/r$n.log" 2>&1 &
+  replica_pid[$n]=$!
+  pids+=($!)
+  for _ in $(seq 100); do
+    curl -sf "127.0.0.1:$(replica_port "$n")/readyz" >/dev/null && return
+    sleep 0.1
+  done
+  echo "replica r$n did not start"; cat "$WORK/r$n.log"; exit 1
+}
+
+# The live replica with the most streams open.
+busiest_replica() {
+  for n in 1 2 3; do
+    streams=$(curl -sf "127.0.0.1:$(replica_port "$n")/metrics" |
+      awk '/^glovetrack_stream_connections/ {print $2}') || continue
+    echo "${streams:-0} $n"
+  done | sort -rn | awk 'NR == 1 {print $2}'
+}
+
+start_redis
+for n in 1 2 3; do start_replica "$n"; done
+sed -e "s/glovetrack-\([0-9]\):8080/127.0.0.1:1810\1/" \
+    -e "s/listen 8080;/listen 127.0.0.1:$NGINX_PORT;/" \
+    -e "s#^pid .*#pid $WORK/nginx.pid;#" \
+    -e "s#/tmp/glovetrack-nginx#$WORK/nginx#" docker/nginx.conf >"$WORK/nginx.conf"
+nginx -c "$WORK/nginx.conf" -e stderr
+for _ in $(seq 50); do curl -sf "127.0.0.1:$NGINX_PORT/readyz" >/dev/null && break; sleep 0.1; done
+
+"$BIN" synth --frames 900 --fps 30 --noise 1.5 --occlusion --drop 0.05 --motion normal \
+  --seed 31 -o "$WORK/drill.json"
+
+echo "== 1. a replica killed mid-stream"
+"$BIN" loadtest --addr "127.0.0.1:$NGINX_PORT" --sessions 20 --seconds 15 --reconnect 30 \
+  --compare --sequence "$WORK/drill.json" --json >"$WORK/kill.json" &
+load=$!
+sleep 5
+victim=$(busiest_replica)
+kill -9 "${replica_pid[$victim]}"
+echo "killed r$victim"
+wait $load
+python3 - "$WORK/kill.json" <<'EOF'
+import json, sys
+r = json.load(open(sys.argv[1]))
+print(json.dumps(r, indent=1))
+after = r["after_reconnecting"]
+assert r["reconnects"] >= 1, "no session was on the killed replica"
+assert r["errors"] == 0, r["errors"]
+assert r["lost"] <= 2 * r["reconnects"], f"{r['lost']} frames lost in {r['reconnects']} reconnections"
+assert r["reconnect_p99_ms"] < 5000, r["reconnect_p99_ms"]
+assert after["frames"] > 0
+# The failover itself: a resumed session tracks as it would have without it.
+assert after["from_same_frames_mm"]["p95"] < 0.5, after
+# With the frames skipped while reconnecting: within the tracker's own error.
+own, resumed = after["uninterrupted_error_mm"], after["resumed_error_mm"]
+assert resumed["p50"] <= 1.2 * own["p50"] + 0.5, (resumed, own)
+print(f"reconnections {r['reconnects']}: p50 {r['reconnect_p50_ms']:.0f} ms, p99 {r['reconnect_p99_ms']:.0f} ms; "
+      f"frames lost {r['lost']}; error from the truth after the gap p50 {resumed['p50']:.2f} mm "
+      f"(uninterrupted {own['p50']:.2f} mm)")
+EOF
+start_replica "$victim"
+
+echo "== 2. a job's worker killed"
+python3 - "$WORK/drill.json" "$WORK/job.json" <<'EOF'
+import json, sys
+d = json.load(open(sys.argv[1]))
+d["frames"] = [{"t": i / 30, "markers": d["frames"][i % len(d["frames"])]["markers"]}
+               for i in range(4 * len(d["frames"]))]
+json.dump(d, open(sys.argv[2], "w"))
+EOF
+job=$(curl -sf -XPOST "127.0.0.1:$NGINX_PORT/v1/sequences?smooth=true" \
+  -H 'content-type: application/json' --data-binary @"$WORK/job.json" | python3 -c 'import json,sys; print(json.load(sys.stdin)["job"])')
+worker=""
+for _ in $(seq 100); do
+  worker=$(redis-cli -p $REDIS_PORT --raw hget glovetrack:jobs:taken "$job")
+  [ -n "$worker" ] && break
+  sleep 0.05
+done
+[ -n "$worker" ] || { echo "no replica took the job"; exit 1; }
+kill -9 "${replica_pid[${worker#r}]}"
+echo "killed $worker, which ran job $job"
+state=""
+for _ in $(seq 600); do
+  state=$(curl -sf "127.0.0.1:$NGINX_PORT/v1/jobs/$job" | python3 -c 'import json,sys; print(json.load(sys.stdin)["state"])')
+  [ "$state" = done ] || [ "$state" = failed ] && break
+  sleep 0.2
+done
+lines=$(curl -sf "127.0.0.1:$NGINX_PORT/v1/jobs/$job/descriptors" | wc -l)
+attempts=$(redis-cli -p $REDIS_PORT --raw hget "glovetrack:job:$job" attempts)
+echo "job $state after $attempts runs, $lines descriptors"
+[ "$state" = done ] && [ "$lines" = 3600 ] && [ "$attempts" -ge 2 ]
+start_replica "${worker#r}"
+
+echo "== 3. Redis restarted under load"
+"$BIN" loadtest --addr "127.0.0.1:$NGINX_PORT" --sessions 10 --seconds 14 --reconnect 30 \
+  --sequence "$WORK/drill.json" --json >"$WORK/redis.json" &
+load=$!
+sleep 3
+redis-cli -p $REDIS_PORT shutdown nosave >/dev/null 2>&1 || true
+sleep 1.5
+ready=$(curl -s -m 5 -o /dev/null -w '%{http_code}' "127.0.0.1:$(replica_port 1)/readyz")
+reachable=$(curl -s -m 5 "127.0.0.1:$(replica_port 1)/metrics" | awk '/^glovetrack_store_reachable/ {print $2}')
+echo "store down: /readyz $ready, glovetrack_store_reachable $reachable"
+[ "$ready" = 503 ] && [ "$reachable" = 0 ]
+start_redis
+sleep 2.5
+ready=$(curl -s -m 5 -o /dev/null -w '%{http_code}' "127.0.0.1:$(replica_port 1)/readyz")
+echo "store back: /readyz $ready"
+[ "$ready" = 200 ]
+# Sessions wrote their snapshots again: a replica may still die.
+victim=$(busiest_replica)
+kill -9 "${replica_pid[$victim]}"
+echo "killed r$victim"
+wait $load
+python3 - "$WORK/redis.json" <<'EOF'
+import json, sys
+r = json.load(open(sys.argv[1]))
+print(json.dumps(r))
+assert r["errors"] == 0, r
+assert r["descriptors"] >= 0.9 * r["sent"], r
+assert r["reconnects"] >= 1, "no session was on the killed replica"
+EOF
+echo "cluster checks passed"
