@@ -15,66 +15,15 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 BIN="$(realpath "$1")"
 
-if ! command -v redis-server >/dev/null || ! command -v nginx >/dev/null; then
-  SUDO=""
-  if [ "$(id -u)" != 0 ]; then SUDO="sudo"; fi
-  $SUDO apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq redis-server nginx-light >/dev/null
-fi
-export PATH="$PATH:/usr/sbin"
-
 WORK="$(mktemp -d)"
-REDIS_PORT=16390
-NGINX_PORT=18100
-replica_port() { echo $((18100 + $1)); }
-pids=()
-cleanup() {
-  for p in "${pids[@]}"; do kill -9 "$p" 2>/dev/null || true; done
-  [ -f "$WORK/nginx.pid" ] && kill "$(cat "$WORK/nginx.pid")" 2>/dev/null || true
-  redis-cli -p $REDIS_PORT shutdown nosave >/dev/null 2>&1 || true
-  rm -rf "$WORK"
-}
-trap cleanup EXIT
-
-start_redis() {
-  redis-server --port $REDIS_PORT --bind 127.0.0.1 --save '' --appendonly no \
-    --daemonize yes --logfile "$WORK/redis.log" --dir "$WORK"
-  for _ in $(seq 50); do redis-cli -p $REDIS_PORT ping >/dev/null 2>&1 && return; sleep 0.1; done
-  echo "redis did not start"; exit 1
-}
-
-declare -A replica_pid
-start_replica() {
-  local n=$1
-  GLOVETRACK_LOG_JSON=true "$BIN" serve --addr "127.0.0.1:$(replica_port "$n")" \
-    --store "redis://127.0.0.1:$REDIS_PORT/" --replica "r$n" --trusted-proxies 127.0.0.1 \
-    --job-dir "$WORK" >"$WORK/r$n.log" 2>&1 &
-  replica_pid[$n]=$!
-  pids+=($!)
-  for _ in $(seq 100); do
-    curl -sf "127.0.0.1:$(replica_port "$n")/readyz" >/dev/null && return
-    sleep 0.1
-  done
-  echo "replica r$n did not start"; cat "$WORK/r$n.log"; exit 1
-}
-
-# The live replica with the most streams open.
-busiest_replica() {
-  for n in 1 2 3; do
-    streams=$(curl -sf "127.0.0.1:$(replica_port "$n")/metrics" |
-      awk '/^glovetrack_stream_connections/ {print $2}') || continue
-    echo "${streams:-0} $n"
-  done | sort -rn | awk 'NR == 1 {print $2}'
-}
+# shellcheck source=../scripts/cluster.sh
+. scripts/cluster.sh
+trap 'stop_cluster; rm -rf "$WORK"' EXIT
+install_servers
 
 start_redis
 for n in 1 2 3; do start_replica "$n"; done
-sed -e "s/glovetrack-\([0-9]\):8080/127.0.0.1:1810\1/" \
-    -e "s/listen 8080;/listen 127.0.0.1:$NGINX_PORT;/" \
-    -e "s#^pid .*#pid $WORK/nginx.pid;#" \
-    -e "s#/tmp/glovetrack-nginx#$WORK/nginx#" docker/nginx.conf >"$WORK/nginx.conf"
-nginx -c "$WORK/nginx.conf" -e stderr
-for _ in $(seq 50); do curl -sf "127.0.0.1:$NGINX_PORT/readyz" >/dev/null && break; sleep 0.1; done
+start_nginx 3
 
 "$BIN" synth --frames 900 --fps 30 --noise 1.5 --occlusion --drop 0.05 --motion normal \
   --seed 31 -o "$WORK/drill.json"

@@ -141,6 +141,20 @@ export type DescriptorMessage<D = AnyDescriptor> = D & {
   sent_at: number;
 };
 
+/** Where a session taken over from another replica's snapshot was left. */
+export interface Resumed {
+  /** The replica that wrote the snapshot. */
+  replica: string;
+  /** When it was written, Unix seconds. */
+  saved_at: number;
+  /** How old it was when taken over, ms. */
+  age_ms: number;
+  /** Frames it includes; frames sent after them were lost. */
+  frames: number;
+  /** Timestamp of its last frame. */
+  last_t: number | null;
+}
+
 /** The first message of every connection of a stream. */
 export interface Hello {
   type: 'hello';
@@ -151,6 +165,12 @@ export interface Hello {
   frames: number;
   /** Frame index of the session's last descriptor, if any. */
   last_frame?: number;
+  /** The `seq` of this connection's first message: a reconnected stream goes on counting. */
+  first_seq: number;
+  /** The replica serving the stream, when the service runs as several. */
+  replica?: string;
+  /** Set when this replica carried the session on from another's snapshot (that replica stopped). */
+  resumed?: Resumed;
   layout: FrameLayout;
   limits: { max_message_bytes: number; queue_depth: number; outbox_depth: number; ping_interval_ms: number };
 }

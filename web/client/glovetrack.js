@@ -353,7 +353,8 @@ export class Stream {
 
   _url() {
     const client = this.session.client;
-    const url = new URL(client.url(`${this.session.path}/stream`, { layout: this.layout }));
+    // The service numbers this connection's messages on from where the last one stopped.
+    const url = new URL(client.url(`${this.session.path}/stream`, { layout: this.layout, seq: this._nextSeq || undefined }));
     url.protocol = url.protocol === 'https:' ? 'wss:' : 'ws:';
     return url.toString();
   }
@@ -407,7 +408,7 @@ export class Stream {
     this._attempt = 0;
     this.hello = hello;
     this._pending.clear();
-    this._nextSeq = 0;
+    this._nextSeq = hello.first_seq || 0;
     this.state = 'open';
     this._status({ resumed });
     this._ready.resolve(hello);
