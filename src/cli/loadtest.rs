@@ -241,7 +241,8 @@ struct SessionResult {
 }
 
 /// The session's stream, as the two halves of its socket.
-type Socket = tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
+type Socket =
+    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
 
 /// Opens the session's stream, its first message `seq`; returns the
 /// socket and its `hello`.
@@ -446,7 +447,9 @@ struct Comparison {
 fn mean_distance_mm(a: &Joints, b: &Joints) -> f64 {
     a.iter()
         .zip(b.iter())
-        .map(|(a, b)| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt())
+        .map(|(a, b)| {
+            ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+        })
         .sum::<f64>()
         / a.len() as f64
         * 1e3
@@ -455,7 +458,12 @@ fn mean_distance_mm(a: &Joints, b: &Joints) -> f64 {
 /// Tracks a session's frames here, once as sent and once without the
 /// frames skipped while reconnecting, and compares them with what the
 /// session answered after each reconnection.
-fn compare(drive: &Drive, outcome: &Outcome, budget: u32, into: &mut Comparison) -> Result<(), String> {
+fn compare(
+    drive: &Drive,
+    outcome: &Outcome,
+    budget: u32,
+    into: &mut Comparison,
+) -> Result<(), String> {
     let Some(last) = outcome.resumed.iter().map(|(k, _)| *k).max() else {
         return Ok(());
     };
@@ -463,7 +471,9 @@ fn compare(drive: &Drive, outcome: &Outcome, budget: u32, into: &mut Comparison)
         serde_json::from_str(&drive.source.settings()).map_err(|e| e.to_string())?;
     let mut config = glovetrack_core::TrackerConfig::default();
     config.budget.iterations_per_frame = (budget > 0).then_some(budget);
-    let tracker = || crate::server::sessions::tracker_for(&settings, config.clone()).map_err(|e| e.to_string());
+    let tracker = || {
+        crate::server::sessions::tracker_for(&settings, config.clone()).map_err(|e| e.to_string())
+    };
     let run = |frames: &mut dyn Iterator<Item = u64>| -> Result<std::collections::HashMap<u64, Joints>, String> {
         let mut tracker = tracker()?;
         let mut joints = std::collections::HashMap::new();
@@ -570,9 +580,7 @@ pub fn run(args: LoadtestArgs) -> Result<(), CliError> {
         percentile(&total.reconnects, 0.5),
         percentile(&total.reconnects, 0.99),
     );
-    let summarise = |v: &[f64]| {
-        serde_json::json!({"p50": percentile_of(v, 0.5), "p95": percentile_of(v, 0.95), "max": percentile_of(v, 1.0)})
-    };
+    let summarise = |v: &[f64]| serde_json::json!({"p50": percentile_of(v, 0.5), "p95": percentile_of(v, 0.95), "max": percentile_of(v, 1.0)});
     if args.json {
         let mut summary = serde_json::json!({
             "sessions": args.sessions, "rate_hz": args.rate, "seconds": args.seconds,

@@ -533,7 +533,9 @@ impl JobRegistry {
         pool: &WorkerPool,
         results: super::queue::StoredResults,
     ) -> Result<Arc<Job>, ApiError> {
-        self.run(id, input, pool, None, || Ok((Results::Store(results), None)))
+        self.run(id, input, pool, None, || {
+            Ok((Results::Store(results), None))
+        })
     }
 
     fn run(

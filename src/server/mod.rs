@@ -48,8 +48,8 @@ pub use configuration::ServerConfig;
 
 use access::{TokenFileError, Tokens};
 use jobs::JobRegistry;
-use sessions::SessionRegistry;
 use sessions::Session;
+use sessions::SessionRegistry;
 use shares::Shares;
 use store::Store;
 use workers::WorkerPool;
@@ -224,7 +224,11 @@ async fn keep_store(state: AppState, store: Arc<Store>) {
                 match queue.take().await {
                     Ok(Some((id, input))) => {
                         let results = queue.results(&id);
-                        if let Err(e) = state.jobs.run_taken(id.clone(), input, &state.pool, results) {
+                        if let Err(e) =
+                            state
+                                .jobs
+                                .run_taken(id.clone(), input, &state.pool, results)
+                        {
                             tracing::warn!(job = %id, error = %e, "a job taken from the queue did not start");
                         }
                     }

@@ -196,21 +196,29 @@ impl JobQueue {
         })
         .map_err(|e| ApiError::Internal(e.to_string()))?;
         let times: Vec<f64> = input.frames.iter().map(|(t, _)| *t).collect();
-        let work = input.frames.len() * if input.smoothing == Smoothing::Passes { 2 } else { 1 };
-        let queued: i64 = self.store.call(self
-            .scripts
-            .submit
-            .key(queue_key())
-            .key(meta_key(&id))
-            .key(input_key(&id))
-            .arg(&id)
-            .arg(stored)
-            .arg(input.frames.len())
-            .arg(work)
-            .arg(serde_json::to_string(input.tracker.camera()).unwrap_or_default())
-            .arg(serde_json::to_string(&times).unwrap_or_default())
-            .arg(self.max_queued)
-            .invoke_async(&mut self.store.connection()))
+        let work = input.frames.len()
+            * if input.smoothing == Smoothing::Passes {
+                2
+            } else {
+                1
+            };
+        let queued: i64 = self
+            .store
+            .call(
+                self.scripts
+                    .submit
+                    .key(queue_key())
+                    .key(meta_key(&id))
+                    .key(input_key(&id))
+                    .arg(&id)
+                    .arg(stored)
+                    .arg(input.frames.len())
+                    .arg(work)
+                    .arg(serde_json::to_string(input.tracker.camera()).unwrap_or_default())
+                    .arg(serde_json::to_string(&times).unwrap_or_default())
+                    .arg(self.max_queued)
+                    .invoke_async(&mut self.store.connection()),
+            )
             .await
             .map_err(unavailable)?;
         if queued == 0 {
@@ -225,21 +233,28 @@ impl JobQueue {
 
     /// Takes the next queued job for this replica, with its input.
     pub async fn take(&self) -> Result<Option<(String, JobInput)>, ApiError> {
-        let id: Option<String> = self.store.call(self
-            .scripts
-            .take
-            .key(queue_key())
-            .key(taken_key())
-            .arg(&self.store.config.replica)
-            .arg(self.store.config.lease.as_millis() as u64)
-            .arg(PREFIX)
-            .invoke_async(&mut self.store.connection()))
+        let id: Option<String> = self
+            .store
+            .call(
+                self.scripts
+                    .take
+                    .key(queue_key())
+                    .key(taken_key())
+                    .arg(&self.store.config.replica)
+                    .arg(self.store.config.lease.as_millis() as u64)
+                    .arg(PREFIX)
+                    .invoke_async(&mut self.store.connection()),
+            )
             .await
             .map_err(unavailable)?;
         let Some(id) = id else { return Ok(None) };
-        let bytes: Option<Vec<u8>> = self.store.call(redis::cmd("GET")
-            .arg(input_key(&id))
-            .query_async(&mut self.store.connection()))
+        let bytes: Option<Vec<u8>> = self
+            .store
+            .call(
+                redis::cmd("GET")
+                    .arg(input_key(&id))
+                    .query_async(&mut self.store.connection()),
+            )
             .await
             .map_err(unavailable)?;
         let decoded = match bytes {
@@ -298,8 +313,9 @@ impl JobQueue {
         }
         call.arg(&self.store.config.replica)
             .arg(self.store.config.lease.as_millis() as u64);
-        let lost: Vec<usize> = self.store.call(call
-            .invoke_async(&mut self.store.connection()))
+        let lost: Vec<usize> = self
+            .store
+            .call(call.invoke_async(&mut self.store.connection()))
             .await
             .map_err(unavailable)?;
         Ok(lost
@@ -310,15 +326,18 @@ impl JobQueue {
 
     /// Queues again every job whose worker is gone; returns how many.
     pub async fn requeue_orphans(&self) -> Result<usize, ApiError> {
-        let n: usize = self.store.call(self
-            .scripts
-            .requeue
-            .key(taken_key())
-            .key(queue_key())
-            .arg(PREFIX)
-            .arg(MAX_ATTEMPTS)
-            .arg(self.retention.as_millis().max(1) as u64)
-            .invoke_async(&mut self.store.connection()))
+        let n: usize = self
+            .store
+            .call(
+                self.scripts
+                    .requeue
+                    .key(taken_key())
+                    .key(queue_key())
+                    .arg(PREFIX)
+                    .arg(MAX_ATTEMPTS)
+                    .arg(self.retention.as_millis().max(1) as u64)
+                    .invoke_async(&mut self.store.connection()),
+            )
             .await
             .map_err(unavailable)?;
         if n > 0 {
@@ -329,12 +348,17 @@ impl JobQueue {
     }
 
     async fn meta(&self, id: &str) -> Result<Meta, ApiError> {
-        let fields: Vec<Option<String>> = self.store.call(redis::cmd("HMGET")
-            .arg(meta_key(id))
-            .arg(&[
-                "state", "frames", "work", "done", "error", "chunks", "camera", "times", "hand",
-            ])
-            .query_async(&mut self.store.connection()))
+        let fields: Vec<Option<String>> = self
+            .store
+            .call(
+                redis::cmd("HMGET")
+                    .arg(meta_key(id))
+                    .arg(&[
+                        "state", "frames", "work", "done", "error", "chunks", "camera", "times",
+                        "hand",
+                    ])
+                    .query_async(&mut self.store.connection()),
+            )
             .await
             .map_err(unavailable)?;
         let field = |i: usize| fields.get(i).cloned().flatten();
@@ -389,7 +413,9 @@ impl JobQueue {
                 m.hand
                     .as_deref()
                     .and_then(|h| serde_json::from_str::<HandGeometry>(h).ok())
-                    .ok_or_else(|| ApiError::Internal(format!("job {id} is done without a hand")))?,
+                    .ok_or_else(|| {
+                        ApiError::Internal(format!("job {id} is done without a hand"))
+                    })?,
             ),
             JobState::Failed => {
                 return Err(ApiError::Conflict(format!(
@@ -439,17 +465,20 @@ impl JobQueue {
     /// Deletes a job wherever it is (a worker running it stops at its next
     /// write); 404 if there is none.
     pub async fn delete(&self, id: &str) -> Result<(), ApiError> {
-        let existed: i64 = self.store.call(self
-            .scripts
-            .delete
-            .key(meta_key(id))
-            .key(input_key(id))
-            .key(results_key(id))
-            .key(lease_key(id))
-            .key(taken_key())
-            .key(queue_key())
-            .arg(id)
-            .invoke_async(&mut self.store.connection()))
+        let existed: i64 = self
+            .store
+            .call(
+                self.scripts
+                    .delete
+                    .key(meta_key(id))
+                    .key(input_key(id))
+                    .key(results_key(id))
+                    .key(lease_key(id))
+                    .key(taken_key())
+                    .key(queue_key())
+                    .arg(id)
+                    .invoke_async(&mut self.store.connection()),
+            )
             .await
             .map_err(unavailable)?;
         if existed == 0 {
@@ -502,8 +531,10 @@ impl StoredResults {
                 .client
                 .get_connection_with_timeout(self.timeout)
                 .map_err(unreachable)?;
-            c.set_read_timeout(Some(self.timeout)).map_err(unreachable)?;
-            c.set_write_timeout(Some(self.timeout)).map_err(unreachable)?;
+            c.set_read_timeout(Some(self.timeout))
+                .map_err(unreachable)?;
+            c.set_write_timeout(Some(self.timeout))
+                .map_err(unreachable)?;
             self.connection = Some(c);
         }
         self.connection
@@ -520,7 +551,11 @@ impl StoredResults {
         } else {
             Vec::new()
         };
-        let (lease, results, meta) = (lease_key(&self.id), results_key(&self.id), meta_key(&self.id));
+        let (lease, results, meta) = (
+            lease_key(&self.id),
+            results_key(&self.id),
+            meta_key(&self.id),
+        );
         let (replica, lines, done) = (self.replica.clone(), self.lines, self.done);
         let scripts = self.scripts.clone();
         let kept: i64 = scripts
@@ -579,8 +614,12 @@ impl StoredResults {
             .and_then(|h| serde_json::to_string(h).ok())
             .unwrap_or_default();
         let scripts = self.scripts.clone();
-        let (id, replica, lines, retention) =
-            (self.id.clone(), self.replica.clone(), self.lines, self.retention_ms);
+        let (id, replica, lines, retention) = (
+            self.id.clone(),
+            self.replica.clone(),
+            self.lines,
+            self.retention_ms,
+        );
         let connection = self.connection().map_err(|e| e.to_string())?;
         let _: i64 = scripts
             .finish

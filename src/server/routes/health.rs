@@ -43,7 +43,9 @@ pub async fn get_readyz(State(app): State<AppState>) -> Result<Json<Readiness>, 
         && !store.ping().await
     {
         // Tracking goes on here, but sessions cannot move and jobs cannot be queued.
-        return Err(ApiError::Unavailable("the shared store is unreachable".into()));
+        return Err(ApiError::Unavailable(
+            "the shared store is unreachable".into(),
+        ));
     }
     Ok(Json(Readiness { status: "ready" }))
 }
