@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # How many sessions at 30 Hz 1, 2 and 3 replicas hold through nginx, and
-# what the snapshots cost next to the fits. For each replica count and
-# each session count: `glovetrack loadtest` through nginx, then the
+# what the snapshots cost next to the fits. First, as the baseline, one
+# service without a store and without nginx; then for each replica count
+# and each session count: `glovetrack loadtest` through nginx, then the
 # replicas' metrics (mean fit, snapshot encode and write times, bytes a
-# snapshot). Prints one JSON line per run.
+# snapshot). Prints one JSON line per run (replicas 0: the baseline).
 # Usage: scripts/cluster-scale.sh target/release/glovetrack [SESSIONS...]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -26,6 +27,19 @@ metric_sum() {
     curl -sf "127.0.0.1:$(replica_port "$i")/metrics" | awk -v m="$name" '$1 == m {print $2}'
   done | awk '{s += $1} END {print s + 0}'
 }
+
+for sessions in ${counts[*]}; do
+  "$BIN" serve --addr "127.0.0.1:$(replica_port 0)" >"$WORK/alone.log" 2>&1 &
+  alone=$!
+  for _ in $(seq 100); do curl -sf "127.0.0.1:$(replica_port 0)/readyz" >/dev/null && break; sleep 0.1; done
+  summary=$("$BIN" loadtest --addr "127.0.0.1:$(replica_port 0)" --sessions "$sessions" \
+    --seconds 10 --sequence "$WORK/scale.json" --json)
+  kill "$alone"
+  wait "$alone" || true
+  python3 -c 'import json, sys; r = json.loads(sys.argv[1]); print(json.dumps({"replicas": 0,
+    "sessions": r["sessions"], "p50_ms": round(r["p50_ms"], 2), "p99_ms": round(r["p99_ms"], 2),
+    "dropped": r["dropped"], "fps": round(r["fps"], 1)}))' "$summary"
+done
 
 for replicas in 1 2 3; do
   for sessions in ${counts[*]}; do

@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 use super::error::ApiError;
 use super::images::{self, ImageFrame, OwnedImage};
 use super::shares::Share;
-use super::store::{Snapshot, SnapshotOf, Store, StoreError};
+use super::store::{Encoded, Snapshot, SnapshotOf, Store, StoreError};
 use super::workers::{Lane, Overflow, SubmitError, WorkerPool};
 
 /// What a session is created from: `{camera, hand?, glove?}`.
@@ -134,6 +134,8 @@ struct Progress {
     /// Timestamp of the last frame accepted, to keep them increasing.
     last_t: Option<f64>,
     last_descriptor: Option<Descriptor>,
+    /// The model revision of the tracker last staged in a snapshot.
+    model_staged: Option<u64>,
 }
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -211,9 +213,11 @@ impl Session {
         })
     }
 
-    /// The session's state as a snapshot for the store.
-    fn snapshot(&self, tracker: &Tracker, progress: &Progress) -> Option<Vec<u8>> {
+    /// The session's state as a snapshot for the store; its model part too
+    /// when it changed since last staged, or when `whole`.
+    fn snapshot(&self, tracker: &Tracker, progress: &mut Progress, whole: bool) -> Option<Encoded> {
         let store = self.store.as_ref()?;
+        let revision = tracker.model_revision();
         let encoded = SnapshotOf {
             settings: &self.settings,
             tracker,
@@ -221,10 +225,14 @@ impl Session {
             last_t: progress.last_descriptor.as_ref().map(|d| d.t),
             last_descriptor: progress.last_descriptor.as_ref(),
             replica: &store.config.replica,
+            with_model: whole || progress.model_staged != Some(revision),
         }
         .encode();
         match encoded {
-            Ok(bytes) => Some(bytes),
+            Ok(encoded) => {
+                progress.model_staged = Some(revision);
+                Some(encoded)
+            }
             Err(e) => {
                 tracing::warn!(session = %self.id, error = %e, "the session cannot be snapshotted");
                 None
@@ -233,15 +241,15 @@ impl Session {
     }
 
     /// Stages a snapshot every `snapshot_every` frames.
-    fn stage_snapshot(&self, tracker: &Tracker, progress: &Progress) {
+    fn stage_snapshot(&self, tracker: &Tracker, progress: &mut Progress) {
         if let Some(store) = &self.store
             && tracker.frames() % self.snapshot_every == 0
         {
             let start = Instant::now();
-            if let Some(bytes) = self.snapshot(tracker, progress) {
+            if let Some(encoded) = self.snapshot(tracker, progress, false) {
                 metrics::histogram!("glovetrack_snapshot_encode_seconds")
                     .record(start.elapsed().as_secs_f64());
-                store.stage(&self.id, bytes);
+                store.stage(&self.id, encoded);
             }
         }
     }
@@ -299,7 +307,7 @@ impl Session {
                 Ok(d) => {
                     progress.last_descriptor = Some(d.clone());
                     // Staged before the answer goes out.
-                    session.stage_snapshot(&tracker, &progress);
+                    session.stage_snapshot(&tracker, &mut progress);
                 }
                 // A frame that came to nothing does not move the clock,
                 // unless a later one has already been taken.
@@ -528,13 +536,14 @@ impl SessionRegistry {
             self.store.clone(),
         )?))?;
         if let Some(store) = self.store() {
-            let first = session.snapshot(&lock(&session.tracker), &lock(&session.progress));
-            if let Some(bytes) = first
-                && let Err(e) = store.save(&id, &bytes).await
+            let first =
+                session.snapshot(&lock(&session.tracker), &mut lock(&session.progress), true);
+            if let Some(first) = first
+                && let Err(e) = store.save(&id, &first).await
             {
                 // The session works here; it cannot move until a save succeeds.
                 tracing::warn!(session = %id, error = %e, "the new session's snapshot was not written");
-                store.stage(&id, bytes);
+                store.stage(&id, first);
             }
         }
         Ok(session)
@@ -667,10 +676,10 @@ impl SessionRegistry {
         for id in ids {
             if let Ok(session) = self.get(id)
                 && let Some(store) = &session.store
-                && let Some(bytes) =
-                    session.snapshot(&lock(&session.tracker), &lock(&session.progress))
+                && let Some(whole) =
+                    session.snapshot(&lock(&session.tracker), &mut lock(&session.progress), true)
             {
-                store.stage(id, bytes);
+                store.stage(id, whole);
             }
         }
     }

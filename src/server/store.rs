@@ -6,8 +6,10 @@
 //! * `lease:{id}`: the owning replica's id, with a TTL of `--lease-ms`. It
 //!   is taken with `SET NX PX` semantics and renewed by every save and by
 //!   [`Store::renew`]; a dead owner's lease runs out.
-//! * `session:{id}`: the latest [`Snapshot`], with the idle TTL as its
-//!   Redis TTL, refreshed while its owner keeps it.
+//! * `session:{id}`: the state part of the latest [`Snapshot`] (written
+//!   after every frame), and `model:{id}` its model part (written when it
+//!   changes: settings, hand as learned, markers), with the idle time as
+//!   their Redis TTL, refreshed while their owner keeps them.
 //! * `gone:{id}`: a deleted session, so that its owner's late save does
 //!   not bring it back.
 //! * `alive:{replica}`: a replica's heartbeat, a third of the lease long.
@@ -24,6 +26,9 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use futures_util::StreamExt;
+use std::borrow::Cow;
+
+use glovetrack_core::track::{TrackerModel, TrackerState};
 use glovetrack_core::{Descriptor, Tracker};
 use redis::aio::ConnectionManager;
 use serde::{Deserialize, Serialize};
@@ -54,9 +59,8 @@ pub struct StoreConfig {
 
 /// Everything a replica needs to carry a session on from where its last
 /// owner left it.
-#[derive(Debug, Serialize, Deserialize)]
+#[derive(Debug)]
 pub struct Snapshot {
-    pub version: u32,
     pub settings: SessionSettings,
     pub tracker: Tracker,
     /// Timestamp of the last frame the snapshot includes.
@@ -68,49 +72,113 @@ pub struct Snapshot {
     pub saved_at: f64,
 }
 
+/// The part of a snapshot written after every frame: the tracker's state.
+#[derive(Serialize, Deserialize)]
+struct StatePart<'a> {
+    version: u32,
+    tracker: TrackerState<'a>,
+    last_t: Option<f64>,
+    last_descriptor: Option<Cow<'a, Descriptor>>,
+    replica: Cow<'a, str>,
+    saved_at: f64,
+}
+
+/// The part written only when it changed: the settings and the tracker's
+/// model (camera, hand as learned, markers, tuning).
+#[derive(Serialize, Deserialize)]
+struct ModelPart<'a> {
+    version: u32,
+    settings: Cow<'a, SessionSettings>,
+    tracker: TrackerModel<'a>,
+}
+
+/// A snapshot ready to write: the state, and the model when it changed.
+#[derive(Clone, Debug)]
+pub struct Encoded {
+    pub state: Vec<u8>,
+    pub model: Option<Vec<u8>>,
+}
+
+impl Encoded {
+    pub fn len(&self) -> usize {
+        self.state.len() + self.model.as_ref().map_or(0, Vec::len)
+    }
+
+    /// This newer snapshot, with the model of an older one not yet written
+    /// if it has none of its own.
+    fn over(self, older: Option<Encoded>) -> Encoded {
+        Encoded {
+            model: self.model.or(older.and_then(|o| o.model)),
+            state: self.state,
+        }
+    }
+}
+
 /// A [`Snapshot`] of a live session, written without copying its state.
-#[derive(Serialize)]
 pub struct SnapshotOf<'a> {
     pub settings: &'a SessionSettings,
     pub tracker: &'a Tracker,
     pub last_t: Option<f64>,
     pub last_descriptor: Option<&'a Descriptor>,
     pub replica: &'a str,
+    /// Whether the model part goes too (it changed since it was last staged).
+    pub with_model: bool,
 }
 
 /// Snapshots are MessagePack with field names: a third of the JSON's size
 /// and several times faster to write, and as tolerant of added fields.
 impl SnapshotOf<'_> {
-    pub fn encode(&self) -> Result<Vec<u8>, rmp_serde::encode::Error> {
-        #[derive(Serialize)]
-        struct Versioned<'a> {
-            version: u32,
-            #[serde(flatten)]
-            state: &'a SnapshotOf<'a>,
-            saved_at: f64,
-        }
-        rmp_serde::to_vec_named(&Versioned {
+    pub fn encode(&self) -> Result<Encoded, rmp_serde::encode::Error> {
+        let state = rmp_serde::to_vec_named(&StatePart {
             version: SNAPSHOT_VERSION,
-            state: self,
+            tracker: self.tracker.state_part(),
+            last_t: self.last_t,
+            last_descriptor: self.last_descriptor.map(Cow::Borrowed),
+            replica: Cow::Borrowed(self.replica),
             saved_at: unix_now(),
-        })
+        })?;
+        let model = self
+            .with_model
+            .then(|| {
+                rmp_serde::to_vec_named(&ModelPart {
+                    version: SNAPSHOT_VERSION,
+                    settings: Cow::Borrowed(self.settings),
+                    tracker: self.tracker.model_part(),
+                })
+            })
+            .transpose()?;
+        Ok(Encoded { state, model })
     }
 }
 
+/// Reads one part, refusing another version than this replica writes.
+fn decode_part<'de, T: Deserialize<'de>>(bytes: &'de [u8]) -> Result<T, String> {
+    #[derive(Deserialize)]
+    struct Version {
+        version: u32,
+    }
+    let v: Version = rmp_serde::from_slice(bytes).map_err(|e| e.to_string())?;
+    if v.version != SNAPSHOT_VERSION {
+        return Err(format!(
+            "snapshot version {} (this replica reads {SNAPSHOT_VERSION})",
+            v.version
+        ));
+    }
+    rmp_serde::from_slice(bytes).map_err(|e| e.to_string())
+}
+
 impl Snapshot {
-    pub fn decode(bytes: &[u8]) -> Result<Snapshot, String> {
-        #[derive(Deserialize)]
-        struct Version {
-            version: u32,
-        }
-        let v: Version = rmp_serde::from_slice(bytes).map_err(|e| e.to_string())?;
-        if v.version != SNAPSHOT_VERSION {
-            return Err(format!(
-                "snapshot version {} (this replica reads {SNAPSHOT_VERSION})",
-                v.version
-            ));
-        }
-        rmp_serde::from_slice(bytes).map_err(|e| e.to_string())
+    pub fn decode(state: &[u8], model: &[u8]) -> Result<Snapshot, String> {
+        let state: StatePart = decode_part(state)?;
+        let model: ModelPart = decode_part(model)?;
+        Ok(Snapshot {
+            settings: model.settings.into_owned(),
+            tracker: Tracker::from_parts(model.tracker, state.tracker),
+            last_t: state.last_t,
+            last_descriptor: state.last_descriptor.map(Cow::into_owned),
+            replica: state.replica.into_owned(),
+            saved_at: state.saved_at,
+        })
     }
 }
 
@@ -180,14 +248,20 @@ if owner and owner ~= ARGV[1] and redis.call('EXISTS', ARGV[3] .. owner) == 1 th
 redis.call('SET', KEYS[1], ARGV[1], 'PX', ARGV[2])
 return 1";
 
-/// Writes a snapshot if we own the lease (taking it back if it is free:
-/// after the store itself restarted), renewing both TTLs.
+/// Writes a snapshot (its model part if given) if we own the lease, taking
+/// it back if it is free (after the store itself restarted), renewing the
+/// TTLs.
 const SAVE: &str = r"
 if redis.call('EXISTS', KEYS[3]) == 1 then return 0 end
 local owner = redis.call('GET', KEYS[1])
 if owner and owner ~= ARGV[1] then return 0 end
 redis.call('SET', KEYS[1], ARGV[1], 'PX', ARGV[4])
 redis.call('SET', KEYS[2], ARGV[2], 'PX', ARGV[3])
+if ARGV[5] ~= '' then
+  redis.call('SET', KEYS[4], ARGV[5], 'PX', ARGV[3])
+else
+  redis.call('PEXPIRE', KEYS[4], ARGV[3])
+end
 return 1";
 
 /// Renews the leases (and snapshot TTLs) we own, and takes back leases
@@ -195,11 +269,12 @@ return 1";
 /// snapshot must be written again), 0 lost, per session.
 const RENEW: &str = r"
 local kept = {}
-for i = 1, #KEYS, 3 do
+for i = 1, #KEYS, 4 do
   local owner = redis.call('GET', KEYS[i])
   if owner == ARGV[1] then
     redis.call('PEXPIRE', KEYS[i], ARGV[2])
     redis.call('PEXPIRE', KEYS[i + 1], ARGV[3])
+    redis.call('PEXPIRE', KEYS[i + 3], ARGV[3])
     kept[#kept + 1] = 1
   elseif not owner and redis.call('EXISTS', KEYS[i + 2]) == 0 then
     redis.call('SET', KEYS[i], ARGV[1], 'PX', ARGV[2])
@@ -217,7 +292,7 @@ return 1";
 
 /// Deletes a session for good.
 const DELETE: &str = r"
-redis.call('DEL', KEYS[1], KEYS[2])
+redis.call('DEL', KEYS[1], KEYS[2], KEYS[4])
 redis.call('SET', KEYS[3], '1', 'PX', ARGV[1])
 return 1";
 
@@ -226,6 +301,9 @@ fn lease_key(id: &str) -> String {
 }
 fn session_key(id: &str) -> String {
     format!("{PREFIX}session:{id}")
+}
+fn model_key(id: &str) -> String {
+    format!("{PREFIX}model:{id}")
 }
 fn alive_key(replica: &str) -> String {
     format!("{PREFIX}alive:{replica}")
@@ -249,7 +327,7 @@ pub struct Store {
     reachable: AtomicBool,
     /// The newest snapshot of each session not yet written: at most one per
     /// session however fast frames come, so memory stays bounded.
-    pending: Mutex<HashMap<String, Vec<u8>>>,
+    pending: Mutex<HashMap<String, Encoded>>,
     wake: Notify,
     /// Snapshots written.
     pub written: AtomicU64,
@@ -389,9 +467,9 @@ impl Store {
     /// when asked; a dead one's heartbeat or lease runs out), then reads the
     /// snapshot. `Ok(None)`: no such session.
     pub async fn take_over(&self, id: &str) -> Result<Option<Box<Snapshot>>, StoreError> {
-        let Some(bytes) = self.load(id).await? else {
+        if !self.exists(id).await? {
             return Ok(None);
-        };
+        }
         let deadline = Instant::now() + self.config.lease + Duration::from_millis(100);
         let mut asked = None;
         loop {
@@ -400,7 +478,7 @@ impl Store {
                 Err(StoreError::Held(_, owner)) if owner.starts_with("none") => return Ok(None),
                 Err(StoreError::Held(_, owner)) if Instant::now() < deadline => {
                     // A live owner hands the session over when asked; a dead
-                    // one's lease runs out.
+                    // one's heartbeat or lease runs out.
                     if asked.is_none_or(|at: Instant| at.elapsed() > HANDOVER_REPEAT) {
                         self.ask_handover(&owner, id).await?;
                         asked = Some(Instant::now());
@@ -410,9 +488,21 @@ impl Store {
                 Err(e) => return Err(e),
             }
         }
-        // Read again: the old owner may have saved once more before its lease ran out.
-        let bytes = self.load(id).await?.unwrap_or(bytes);
-        let snapshot = decode_off_runtime(move || Snapshot::decode(&bytes).map(Box::new))
+        // Read once the lease is ours: the old owner may have saved until then.
+        let mut conn = self.conn.clone();
+        let (state, model): (Option<Vec<u8>>, Option<Vec<u8>>) = self
+            .call(
+                redis::cmd("MGET")
+                    .arg(session_key(id))
+                    .arg(model_key(id))
+                    .query_async(&mut conn),
+            )
+            .await?;
+        let (Some(state), Some(model)) = (state, model) else {
+            let _ = self.release(id).await;
+            return Ok(None);
+        };
+        let snapshot = decode_off_runtime(move || Snapshot::decode(&state, &model).map(Box::new))
             .await
             .map_err(|e| StoreError::Corrupt(id.into(), e))?;
         metrics::counter!("glovetrack_sessions_taken_over_total").increment(1);
@@ -463,20 +553,12 @@ impl Store {
             .lock()
             .unwrap_or_else(|e| e.into_inner())
             .remove(id);
-        if let Some(bytes) = staged {
-            let _ = self.save(id, &bytes).await;
+        if let Some(snapshot) = staged {
+            let _ = self.save(id, &snapshot).await;
         }
         let _ = self.release(id).await;
     }
 
-    async fn load(&self, id: &str) -> Result<Option<Vec<u8>>, StoreError> {
-        self.call(
-            redis::cmd("GET")
-                .arg(session_key(id))
-                .query_async(&mut self.conn.clone()),
-        )
-        .await
-    }
 
     /// Whether the store has a snapshot of the session.
     pub async fn exists(&self, id: &str) -> Result<bool, StoreError> {
@@ -489,8 +571,9 @@ impl Store {
     }
 
     /// Writes a snapshot now (a new session's first).
-    pub async fn save(&self, id: &str, snapshot: &[u8]) -> Result<Saved, StoreError> {
+    pub async fn save(&self, id: &str, snapshot: &Encoded) -> Result<Saved, StoreError> {
         let start = Instant::now();
+        let mut conn = self.conn.clone();
         let kept: i64 = self
             .call(
                 self.scripts
@@ -498,11 +581,13 @@ impl Store {
                     .key(lease_key(id))
                     .key(session_key(id))
                     .key(gone_key(id))
+                    .key(model_key(id))
                     .arg(&self.config.replica)
-                    .arg(snapshot)
+                    .arg(&snapshot.state)
                     .arg(Self::ms(self.config.idle))
                     .arg(Self::ms(self.config.lease))
-                    .invoke_async(&mut self.conn.clone()),
+                    .arg(snapshot.model.as_deref().unwrap_or_default())
+                    .invoke_async(&mut conn),
             )
             .await?;
         metrics::histogram!("glovetrack_snapshot_write_seconds")
@@ -514,9 +599,10 @@ impl Store {
 
     /// Queues a snapshot to be written by [`Store::write_pending`],
     /// replacing any older one of the same session not yet written.
-    pub fn stage(&self, id: &str, snapshot: Vec<u8>) {
+    pub fn stage(&self, id: &str, snapshot: Encoded) {
         let mut pending = self.pending.lock().unwrap_or_else(|e| e.into_inner());
-        pending.insert(id.to_string(), snapshot);
+        let older = pending.remove(id);
+        pending.insert(id.to_string(), snapshot.over(older));
         drop(pending);
         self.wake.notify_one();
     }
@@ -536,7 +622,7 @@ impl Store {
 
     /// Writes every staged snapshot now.
     pub async fn flush(&self) -> Vec<String> {
-        let batch: Vec<(String, Vec<u8>)> = {
+        let batch: Vec<(String, Encoded)> = {
             let mut pending = self.pending.lock().unwrap_or_else(|e| e.into_inner());
             pending.drain().collect()
         };
@@ -556,9 +642,14 @@ impl Store {
             // Keep the newest state to write when the store answers again,
             // unless a newer one was staged meanwhile.
             let mut pending = self.pending.lock().unwrap_or_else(|e| e.into_inner());
-            for (id, bytes) in batch {
+            for (id, snapshot) in batch {
                 if failed.contains(&id) {
-                    pending.entry(id).or_insert(bytes);
+                    let newer = pending.remove(&id);
+                    let kept = match newer {
+                        Some(newer) => newer.over(Some(snapshot)),
+                        None => snapshot,
+                    };
+                    pending.insert(id, kept);
                 }
             }
         }
@@ -592,7 +683,8 @@ impl Store {
             for id in chunk {
                 call.key(lease_key(id))
                     .key(session_key(id))
-                    .key(gone_key(id));
+                    .key(gone_key(id))
+                    .key(model_key(id));
             }
             call.arg(&self.config.replica)
                 .arg(Self::ms(self.config.lease))
@@ -658,41 +750,57 @@ mod tests {
         serde_json::from_str(&crate::cli::loadtest::synthetic_session_json()).unwrap()
     }
 
+    fn frame(k: u32) -> (f64, Vec<glovetrack_core::Observation>) {
+        let f = synthetic_frame(f64::from(k) / 30.0);
+        (f.t, f.observations())
+    }
+
+    fn snapshot_of(tracker: &Tracker, last: Option<&Descriptor>, with_model: bool) -> Encoded {
+        SnapshotOf {
+            settings: &settings(),
+            tracker,
+            last_t: last.map(|d| d.t),
+            last_descriptor: last,
+            replica: "a",
+            with_model,
+        }
+        .encode()
+        .unwrap()
+    }
+
     #[test]
     fn a_session_restored_from_its_snapshot_tracks_exactly_as_if_never_interrupted() {
+        // A hand given by its length: the tracker learns its proportions,
+        // so the model part changes while it tracks.
         let hand = HandGeometry::from_hand_length(0.185, Handedness::Right).unwrap();
         let mut config = TrackerConfig::default();
         config.budget.iterations_per_frame = Some(150);
         let mut uninterrupted = Tracker::new(Camera::vga(), hand, config);
-        let frame = |k: u32| {
-            let f = synthetic_frame(f64::from(k) / 30.0);
-            (f.t, f.observations())
-        };
-        for k in 0..20 {
+        let first_model = snapshot_of(&uninterrupted, None, true).model.unwrap();
+        let mut last = None;
+        for k in 0..60 {
             let (t, obs) = frame(k);
-            uninterrupted.track(t, &obs);
+            last = Some(uninterrupted.track(t, &obs));
         }
-        let settings = settings();
-        let last = uninterrupted.track(frame(20).0, &frame(20).1);
-        let bytes = SnapshotOf {
-            settings: &settings,
-            tracker: &uninterrupted,
-            last_t: Some(last.t),
-            last_descriptor: Some(&last),
-            replica: "a",
-        }
-        .encode()
-        .unwrap();
-        let restored = Snapshot::decode(&bytes).unwrap();
+        let last = last.unwrap();
+        assert!(
+            uninterrupted.model_revision() > 0,
+            "the proportions were not learned: the test would not see a stale model"
+        );
+        let now = snapshot_of(&uninterrupted, Some(&last), true);
+        let state_only = snapshot_of(&uninterrupted, Some(&last), false);
+        assert!(state_only.model.is_none());
+        assert!(state_only.len() < now.len() / 2, "{} of {}", state_only.len(), now.len());
+        let restored = Snapshot::decode(&state_only.state, now.model.as_ref().unwrap()).unwrap();
         assert_eq!(restored.replica, "a");
         assert_eq!(restored.last_t, Some(last.t));
-        assert_eq!(
-            restored.last_descriptor.as_ref().map(|d| d.frame),
-            Some(last.frame)
-        );
+        assert_eq!(restored.last_descriptor.as_ref().map(|d| d.frame), Some(last.frame));
         let mut resumed = restored.tracker;
         assert_eq!(resumed.frames(), uninterrupted.frames());
-        for k in 21..40 {
+        assert_eq!(resumed.hand().flat_joints(), uninterrupted.hand().flat_joints());
+        // What the tracker learned since the first snapshot is in its model part.
+        assert_ne!(Some(&first_model), now.model.as_ref());
+        for k in 60..90 {
             let (t, obs) = frame(k);
             let a = uninterrupted.track(t, &obs);
             let b = resumed.track(t, &obs);
@@ -704,20 +812,25 @@ mod tests {
     }
 
     #[test]
+    fn a_staged_snapshot_without_a_model_keeps_the_model_of_the_one_it_replaces() {
+        let part = |state: u8, model: Option<u8>| Encoded {
+            state: vec![state],
+            model: model.map(|m| vec![m]),
+        };
+        let merged = part(3, None).over(Some(part(1, Some(2))));
+        assert_eq!((merged.state, merged.model), (vec![3], Some(vec![2])));
+        let newest = part(4, Some(5)).over(Some(part(3, Some(2))));
+        assert_eq!((newest.state, newest.model), (vec![4], Some(vec![5])));
+        assert_eq!(part(6, None).over(None).model, None);
+    }
+
+    #[test]
     fn a_snapshot_of_another_version_is_refused_with_its_version() {
-        let settings = settings();
         let hand = HandGeometry::from_hand_length(0.185, Handedness::Right).unwrap();
         let tracker = Tracker::new(Camera::vga(), hand, TrackerConfig::default());
-        let bytes = SnapshotOf {
-            settings: &settings,
-            tracker: &tracker,
-            last_t: None,
-            last_descriptor: None,
-            replica: "a",
-        }
-        .encode()
-        .unwrap();
-        assert!(Snapshot::decode(&bytes).is_ok());
+        let encoded = snapshot_of(&tracker, None, true);
+        let model = encoded.model.unwrap();
+        assert!(Snapshot::decode(&encoded.state, &model).is_ok());
         #[derive(Serialize)]
         struct Newer {
             version: u32,
@@ -726,12 +839,15 @@ mod tests {
             version: SNAPSHOT_VERSION + 1,
         })
         .unwrap();
-        let error = Snapshot::decode(&newer).unwrap_err();
-        assert!(
-            error.contains(&format!("version {}", SNAPSHOT_VERSION + 1)),
-            "{error}"
-        );
-        assert!(Snapshot::decode(b"{}").is_err());
-        assert!(Snapshot::decode(&bytes[..bytes.len() / 2]).is_err());
+        for error in [
+            Snapshot::decode(&newer, &model).unwrap_err(),
+            Snapshot::decode(&encoded.state, &newer).unwrap_err(),
+        ] {
+            assert!(error.contains(&format!("version {}", SNAPSHOT_VERSION + 1)), "{error}");
+        }
+        assert!(Snapshot::decode(b"{}", &model).is_err());
+        assert!(Snapshot::decode(&encoded.state[..encoded.state.len() / 2], &model).is_err());
+        // The parts are not interchangeable.
+        assert!(Snapshot::decode(&model, &encoded.state).is_err());
     }
 }

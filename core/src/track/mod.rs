@@ -19,6 +19,8 @@ pub use smooth::{
 };
 pub use start::START_SHAPES;
 
+use std::borrow::Cow;
+
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -103,8 +105,43 @@ pub struct Tracker {
     /// Keyframes and factors for learning assumed proportions.
     #[serde(default)]
     learning: proportions::ProportionLearning,
+    /// Counts the changes of the model part ([`Tracker::model_part`]), so a
+    /// saver writes it only when it changed.
+    #[serde(skip)]
+    model_revision: u64,
     #[serde(skip)]
     scratch: Scratch,
+}
+
+/// What a tracker knows of the camera, the hand and the glove: it changes
+/// rarely (when the hand's proportions are learned, when a detector places
+/// the markers). With [`TrackerState`], a tracker in two parts, so that one
+/// saved after every frame need not write the part that did not change.
+#[derive(Debug, Serialize, Deserialize)]
+pub struct TrackerModel<'a> {
+    camera: Cow<'a, Camera>,
+    hand: Cow<'a, HandGeometry>,
+    marker_model: Cow<'a, MarkerModel>,
+    config: Cow<'a, TrackerConfig>,
+    marked: [bool; NUM_JOINTS],
+    learning: Cow<'a, proportions::ProportionLearning>,
+}
+
+/// What a tracker carries from frame to frame: motion, searches, the
+/// marker noise (see [`TrackerModel`]).
+#[derive(Debug, Serialize, Deserialize)]
+pub struct TrackerState<'a> {
+    frames: u64,
+    motion: Cow<'a, Option<Motion>>,
+    last_good: Option<Pose>,
+    last_seen: [f64; NUM_JOINTS],
+    last_supported: f64,
+    hidden_tried: [(u64, u8); 5],
+    search_wait: (u32, u32),
+    acquisition: Cow<'a, start::Search>,
+    acquired: Option<(Pose, u32)>,
+    recovery: Cow<'a, start::Search>,
+    noise_px: Option<f64>,
 }
 
 /// Per-frame buffers, reused.
@@ -184,14 +221,75 @@ impl Tracker {
             acquired: None,
             recovery: Default::default(),
             learning: Default::default(),
+            model_revision: 0,
             scratch: Scratch::default(),
         }
+    }
+
+    /// The model part of this tracker, borrowed.
+    pub fn model_part(&self) -> TrackerModel<'_> {
+        TrackerModel {
+            camera: Cow::Borrowed(&self.camera),
+            hand: Cow::Borrowed(&self.hand),
+            marker_model: Cow::Borrowed(&self.marker_model),
+            config: Cow::Borrowed(&self.config),
+            marked: self.marked,
+            learning: Cow::Borrowed(&self.learning),
+        }
+    }
+
+    /// The state part of this tracker, borrowed.
+    pub fn state_part(&self) -> TrackerState<'_> {
+        TrackerState {
+            frames: self.frames,
+            motion: Cow::Borrowed(&self.motion),
+            last_good: self.last_good,
+            last_seen: self.last_seen,
+            last_supported: self.last_supported,
+            hidden_tried: self.hidden_tried,
+            search_wait: self.search_wait,
+            acquisition: Cow::Borrowed(&self.acquisition),
+            acquired: self.acquired,
+            recovery: Cow::Borrowed(&self.recovery),
+            noise_px: self.noise_px,
+        }
+    }
+
+    /// The tracker whose parts these are.
+    pub fn from_parts(model: TrackerModel<'_>, state: TrackerState<'_>) -> Tracker {
+        Tracker {
+            camera: model.camera.into_owned(),
+            hand: model.hand.into_owned(),
+            marker_model: model.marker_model.into_owned(),
+            config: model.config.into_owned(),
+            marked: model.marked,
+            learning: model.learning.into_owned(),
+            frames: state.frames,
+            motion: state.motion.into_owned(),
+            last_good: state.last_good,
+            last_seen: state.last_seen,
+            last_supported: state.last_supported,
+            hidden_tried: state.hidden_tried,
+            search_wait: state.search_wait,
+            acquisition: state.acquisition.into_owned(),
+            acquired: state.acquired,
+            recovery: state.recovery.into_owned(),
+            noise_px: state.noise_px,
+            model_revision: 0,
+            scratch: Scratch::default(),
+        }
+    }
+
+    /// Changes whenever the model part does.
+    pub fn model_revision(&self) -> u64 {
+        self.model_revision
     }
 
     /// Measures the markers where `model` puts them from now on (see
     /// [`crate::detect::Glove::marker_model`]).
     pub fn set_marker_model(&mut self, model: MarkerModel) {
         self.marker_model = model;
+        self.model_revision += 1;
     }
 
     /// Where the tracker takes the markers to lie.

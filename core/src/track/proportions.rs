@@ -81,6 +81,7 @@ impl Tracker {
             targets: outcome.targets,
             pose,
         });
+        self.model_revision += 1;
         if self.learning.fit_due(config) {
             self.refit_proportions();
         }
