@@ -182,8 +182,9 @@ impl App {
 async fn keep_store(state: AppState, store: Arc<Store>) {
     let writes = async {
         loop {
-            let lost = store.write_pending().await;
-            state.sessions.moved(&lost);
+            let written = store.write_pending().await;
+            state.sessions.moved(&written.lost);
+            state.sessions.snapshot_again(&written.taken_back);
         }
     };
     let renewals = async {
@@ -250,8 +251,12 @@ const JOB_POLL: Duration = Duration::from_millis(200);
 /// On shutdown with a store: writes the last snapshots and lets go of the
 /// leases, so other replicas take the sessions over at once.
 async fn hand_over(state: &AppState, store: &Store) {
-    let lost = store.flush().await;
-    state.sessions.moved(&lost);
+    let written = store.flush().await;
+    state.sessions.moved(&written.lost);
+    if !written.taken_back.is_empty() {
+        state.sessions.snapshot_again(&written.taken_back);
+        store.flush().await;
+    }
     let ids = state.sessions.ids();
     for id in &ids {
         let _ = store.release(id).await;

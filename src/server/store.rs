@@ -221,7 +221,7 @@ pub enum StoreError {
     Corrupt(String, String),
 }
 
-/// What a renewal found.
+/// What a renewal or a flush found.
 #[derive(Debug, Default)]
 pub struct Renewed {
     /// Sessions another replica holds now, or deleted.
@@ -235,6 +235,8 @@ pub struct Renewed {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Saved {
     Kept,
+    /// Written, but the store lost the model part: write it again.
+    WithoutModel,
     /// Another replica holds the lease, or the session was deleted.
     Lost,
 }
@@ -250,7 +252,7 @@ return 1";
 
 /// Writes a snapshot (its model part if given) if we own the lease, taking
 /// it back if it is free (after the store itself restarted), renewing the
-/// TTLs.
+/// TTLs; 2 when the store has no model part to go with it (it restarted).
 const SAVE: &str = r"
 if redis.call('EXISTS', KEYS[3]) == 1 then return 0 end
 local owner = redis.call('GET', KEYS[1])
@@ -259,8 +261,8 @@ redis.call('SET', KEYS[1], ARGV[1], 'PX', ARGV[4])
 redis.call('SET', KEYS[2], ARGV[2], 'PX', ARGV[3])
 if ARGV[5] ~= '' then
   redis.call('SET', KEYS[4], ARGV[5], 'PX', ARGV[3])
-else
-  redis.call('PEXPIRE', KEYS[4], ARGV[3])
+elseif redis.call('PEXPIRE', KEYS[4], ARGV[3]) == 0 then
+  return 2
 end
 return 1";
 
@@ -594,7 +596,11 @@ impl Store {
             .record(start.elapsed().as_secs_f64());
         metrics::counter!("glovetrack_snapshot_bytes_total").increment(snapshot.len() as u64);
         self.written.fetch_add(1, Ordering::Relaxed);
-        Ok(if kept == 1 { Saved::Kept } else { Saved::Lost })
+        Ok(match kept {
+            1 => Saved::Kept,
+            2 => Saved::WithoutModel,
+            _ => Saved::Lost,
+        })
     }
 
     /// Queues a snapshot to be written by [`Store::write_pending`],
@@ -613,28 +619,29 @@ impl Store {
         pending.remove(id);
     }
 
-    /// Waits for staged snapshots and writes them all; returns the sessions
-    /// whose lease was lost, which this replica must drop.
-    pub async fn write_pending(&self) -> Vec<String> {
+    /// Waits for staged snapshots and writes them all.
+    pub async fn write_pending(&self) -> Renewed {
         self.wake.notified().await;
         self.flush().await
     }
 
-    /// Writes every staged snapshot now.
-    pub async fn flush(&self) -> Vec<String> {
+    /// Writes every staged snapshot now; says which sessions were lost
+    /// (this replica must drop them) and which must be written whole again.
+    pub async fn flush(&self) -> Renewed {
         let batch: Vec<(String, Encoded)> = {
             let mut pending = self.pending.lock().unwrap_or_else(|e| e.into_inner());
             pending.drain().collect()
         };
         let writes = batch
             .iter()
-            .map(|(id, bytes)| async move { (id, self.save(id, bytes).await) });
-        let mut lost = Vec::new();
+            .map(|(id, snapshot)| async move { (id, self.save(id, snapshot).await) });
+        let mut outcome = Renewed::default();
         let mut failed = Vec::new();
         for (id, result) in futures_util::future::join_all(writes).await {
             match result {
                 Ok(Saved::Kept) => {}
-                Ok(Saved::Lost) => lost.push(id.clone()),
+                Ok(Saved::WithoutModel) => outcome.taken_back.push(id.clone()),
+                Ok(Saved::Lost) => outcome.lost.push(id.clone()),
                 Err(_) => failed.push(id.clone()),
             }
         }
@@ -653,7 +660,7 @@ impl Store {
                 }
             }
         }
-        lost
+        outcome
     }
 
     /// Whether snapshots wait to be written.
