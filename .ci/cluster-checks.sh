@@ -10,6 +10,8 @@
 #   3. Redis is restarted under load: tracking goes on, /readyz and the
 #      metrics say the store is unreachable meanwhile, and afterwards a
 #      killed replica's sessions still move.
+#   4. A session created on one replica is found through a second and
+#      deleted through a third, for good.
 # Usage: .ci/cluster-checks.sh target/release/glovetrack
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -19,6 +21,7 @@ WORK="$(mktemp -d)"
 # shellcheck source=../scripts/cluster.sh
 . scripts/cluster.sh
 trap 'stop_cluster; rm -rf "$WORK"' EXIT
+fail() { echo "FAILED: $1"; exit 1; }
 install_servers
 
 start_redis
@@ -86,7 +89,7 @@ done
 lines=$(curl -sf "127.0.0.1:$NGINX_PORT/v1/jobs/$job/descriptors" | wc -l)
 attempts=$(redis-cli -p $REDIS_PORT --raw hget "glovetrack:job:$job" attempts)
 echo "job $state after $attempts runs, $lines descriptors"
-[ "$state" = done ] && [ "$lines" = 3600 ] && [ "$attempts" -ge 2 ]
+[ "$state" = done ] && [ "$lines" = 3600 ] && [ "$attempts" -ge 2 ] || fail "the job did not survive its worker"
 start_replica "${worker#r}"
 
 echo "== 3. Redis restarted under load"
@@ -99,12 +102,12 @@ sleep 1.5
 ready=$(curl -s -m 5 -o /dev/null -w '%{http_code}' "127.0.0.1:$(replica_port 1)/readyz")
 reachable=$(curl -s -m 5 "127.0.0.1:$(replica_port 1)/metrics" | awk '/^glovetrack_store_reachable/ {print $2}')
 echo "store down: /readyz $ready, glovetrack_store_reachable $reachable"
-[ "$ready" = 503 ] && [ "$reachable" = 0 ]
+[ "$ready" = 503 ] && [ "$reachable" = 0 ] || fail "the store's absence went unreported"
 start_redis
 sleep 2.5
 ready=$(curl -s -m 5 -o /dev/null -w '%{http_code}' "127.0.0.1:$(replica_port 1)/readyz")
 echo "store back: /readyz $ready"
-[ "$ready" = 200 ]
+[ "$ready" = 200 ] || fail "not ready with the store back"
 # Sessions wrote their snapshots again: a replica may still die.
 victim=$(busiest_replica)
 kill -9 "${replica_pid[$victim]}"
@@ -118,4 +121,18 @@ assert r["errors"] == 0, r
 assert r["descriptors"] >= 0.9 * r["sent"], r
 assert r["reconnects"] >= 1, "no session was on the killed replica"
 EOF
+start_replica "$victim"
+
+echo "== 4. a session deleted through another replica"
+settings='{"camera": {"fx": 500, "fy": 500, "cx": 320, "cy": 240, "width": 640, "height": 480}}'
+id=$(curl -sf -XPOST "127.0.0.1:$(replica_port 1)/v1/sessions" -H 'content-type: application/json' \
+  -d "$settings" | python3 -c 'import json,sys; print(json.load(sys.stdin)["id"])')
+code() { curl -s -o /dev/null -w '%{http_code}' "$@"; }
+held=$(code "127.0.0.1:$(replica_port 2)/v1/sessions/$id")
+deleted=$(code -XDELETE "127.0.0.1:$(replica_port 3)/v1/sessions/$id")
+after=$(code "127.0.0.1:$(replica_port 1)/v1/sessions/$id")
+again=$(code -XDELETE "127.0.0.1:$(replica_port 1)/v1/sessions/$id")
+echo "found through another replica $held, deleted through a third $deleted, then $after, deleted again $again"
+[ "$held" = 200 ] && [ "$deleted" = 204 ] && [ "$after" = 404 ] && [ "$again" = 404 ] ||
+  fail "the session was not deleted everywhere"
 echo "cluster checks passed"

@@ -108,9 +108,14 @@ impl App {
             );
         }
         let pool = WorkerPool::start(config.worker_threads(), config.worker_queue_depth);
-        let queue = store
-            .clone()
-            .map(|s| queue::JobQueue::new(s, config.job_retention(), config.max_jobs));
+        let queue = store.clone().map(|s| {
+            queue::JobQueue::new(
+                s,
+                config.job_retention(),
+                config.max_jobs,
+                config.max_jobs_per_client,
+            )
+        });
         Ok(Arc::new(App {
             tokens,
             queue,

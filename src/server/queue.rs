@@ -24,6 +24,7 @@ use serde::{Deserialize, Serialize};
 
 use super::error::ApiError;
 use super::jobs::{JobInput, JobState, JobStatus, convert_streaming, download_writer};
+use super::shares::Client;
 use super::store::{PREFIX, Store, decode_off_runtime};
 
 /// Lines of one results chunk: a causal job's results become readable
@@ -60,8 +61,20 @@ fn taken_key() -> String {
     format!("{PREFIX}jobs:taken")
 }
 
+/// Queues a job unless the queue or the client's share is full; the
+/// client's set forgets the jobs that are gone.
 const SUBMIT: &str = r"
 if redis.call('LLEN', KEYS[1]) >= tonumber(ARGV[7]) then return 0 end
+local held = 0
+for _, job in ipairs(redis.call('SMEMBERS', KEYS[4])) do
+  if redis.call('EXISTS', ARGV[9] .. 'job:' .. job) == 1 then
+    held = held + 1
+  else
+    redis.call('SREM', KEYS[4], job)
+  end
+end
+if held >= tonumber(ARGV[8]) then return -1 end
+redis.call('SADD', KEYS[4], ARGV[1])
 redis.call('SET', KEYS[3], ARGV[2])
 redis.call('HSET', KEYS[2], 'state', 'queued', 'frames', ARGV[3], 'work', ARGV[4], 'done', 0,
   'lines', 0, 'chunks', 0, 'camera', ARGV[5], 'times', ARGV[6], 'attempts', 0)
@@ -158,6 +171,8 @@ pub struct JobQueue {
     retention: Duration,
     /// Most jobs waiting in the queue.
     max_queued: usize,
+    /// Most jobs one client may hold.
+    max_per_client: usize,
 }
 
 fn unreachable(e: redis::RedisError) -> ApiError {
@@ -169,7 +184,12 @@ fn unavailable(e: super::store::StoreError) -> ApiError {
 }
 
 impl JobQueue {
-    pub fn new(store: Arc<Store>, retention: Duration, max_queued: usize) -> JobQueue {
+    pub fn new(
+        store: Arc<Store>,
+        retention: Duration,
+        max_queued: usize,
+        max_per_client: usize,
+    ) -> JobQueue {
         JobQueue {
             store,
             scripts: Arc::new(Scripts {
@@ -183,13 +203,16 @@ impl JobQueue {
             }),
             retention,
             max_queued: max_queued.max(1),
+            max_per_client: max_per_client.max(1),
         }
     }
 
-    /// Queues a job; 503 when the queue holds its maximum.
-    pub async fn submit(&self, input: &JobInput) -> Result<String, ApiError> {
+    /// Queues a job for `client`; 503 when the queue holds its maximum, 429
+    /// when the client holds its share of jobs (queued, running or kept) on
+    /// any replica.
+    pub async fn submit(&self, input: &JobInput, client: &Client) -> Result<String, ApiError> {
         let id = uuid::Uuid::new_v4().simple().to_string();
-        let stored = serde_json::to_vec(&StoredInputRef {
+        let stored = rmp_serde::to_vec_named(&StoredInputRef {
             tracker: &input.tracker,
             frames: &input.frames,
             smoothing: input.smoothing,
@@ -210,6 +233,7 @@ impl JobQueue {
                     .key(queue_key())
                     .key(meta_key(&id))
                     .key(input_key(&id))
+                    .key(format!("{PREFIX}client-jobs:{}", client.key()))
                     .arg(&id)
                     .arg(stored)
                     .arg(input.frames.len())
@@ -217,15 +241,26 @@ impl JobQueue {
                     .arg(serde_json::to_string(input.tracker.camera()).unwrap_or_default())
                     .arg(serde_json::to_string(&times).unwrap_or_default())
                     .arg(self.max_queued)
+                    .arg(self.max_per_client)
+                    .arg(PREFIX)
                     .invoke_async(&mut self.store.connection()),
             )
             .await
             .map_err(unavailable)?;
-        if queued == 0 {
-            return Err(ApiError::Unavailable(format!(
-                "the shared queue holds its maximum of {} jobs; try again shortly",
-                self.max_queued
-            )));
+        match queued {
+            0 => {
+                return Err(ApiError::Unavailable(format!(
+                    "the shared queue holds its maximum of {} jobs; try again shortly",
+                    self.max_queued
+                )));
+            }
+            -1 => {
+                return Err(ApiError::TooManyRequests(format!(
+                    "this client holds its share of {} jobs (--max-jobs-per-client); delete one or wait until one is forgotten",
+                    self.max_per_client
+                )));
+            }
+            _ => {}
         }
         metrics::counter!("glovetrack_jobs_queued_total").increment(1);
         Ok(id)
@@ -259,7 +294,7 @@ impl JobQueue {
             .map_err(unavailable)?;
         let decoded = match bytes {
             Some(bytes) => decode_off_runtime(move || {
-                serde_json::from_slice::<StoredInput>(&bytes)
+                rmp_serde::from_slice::<StoredInput>(&bytes)
                     .map(Box::new)
                     .map_err(|e| e.to_string())
             })

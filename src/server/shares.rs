@@ -38,6 +38,11 @@ impl Client {
         Some(Client(format!("address {ip}")))
     }
 
+    /// The client's name in shared keys: a token's hash, or an address.
+    pub fn key(&self) -> &str {
+        &self.0
+    }
+
     /// The client connecting from `addr` (none: a router driven without a socket).
     pub fn at(addr: Option<SocketAddr>) -> Client {
         match addr {

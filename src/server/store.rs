@@ -561,7 +561,6 @@ impl Store {
         let _ = self.release(id).await;
     }
 
-
     /// Whether the store has a snapshot of the session.
     pub async fn exists(&self, id: &str) -> Result<bool, StoreError> {
         self.call(
@@ -732,6 +731,7 @@ impl Store {
                     .key(lease_key(id))
                     .key(session_key(id))
                     .key(gone_key(id))
+                    .key(model_key(id))
                     .arg(Self::ms(self.config.idle))
                     .invoke_async(&mut self.conn.clone()),
             )
@@ -797,14 +797,25 @@ mod tests {
         let now = snapshot_of(&uninterrupted, Some(&last), true);
         let state_only = snapshot_of(&uninterrupted, Some(&last), false);
         assert!(state_only.model.is_none());
-        assert!(state_only.len() < now.len() / 2, "{} of {}", state_only.len(), now.len());
+        assert!(
+            state_only.len() < now.len() / 2,
+            "{} of {}",
+            state_only.len(),
+            now.len()
+        );
         let restored = Snapshot::decode(&state_only.state, now.model.as_ref().unwrap()).unwrap();
         assert_eq!(restored.replica, "a");
         assert_eq!(restored.last_t, Some(last.t));
-        assert_eq!(restored.last_descriptor.as_ref().map(|d| d.frame), Some(last.frame));
+        assert_eq!(
+            restored.last_descriptor.as_ref().map(|d| d.frame),
+            Some(last.frame)
+        );
         let mut resumed = restored.tracker;
         assert_eq!(resumed.frames(), uninterrupted.frames());
-        assert_eq!(resumed.hand().flat_joints(), uninterrupted.hand().flat_joints());
+        assert_eq!(
+            resumed.hand().flat_joints(),
+            uninterrupted.hand().flat_joints()
+        );
         // What the tracker learned since the first snapshot is in its model part.
         assert_ne!(Some(&first_model), now.model.as_ref());
         for k in 60..90 {
@@ -850,7 +861,10 @@ mod tests {
             Snapshot::decode(&newer, &model).unwrap_err(),
             Snapshot::decode(&encoded.state, &newer).unwrap_err(),
         ] {
-            assert!(error.contains(&format!("version {}", SNAPSHOT_VERSION + 1)), "{error}");
+            assert!(
+                error.contains(&format!("version {}", SNAPSHOT_VERSION + 1)),
+                "{error}"
+            );
         }
         assert!(Snapshot::decode(b"{}", &model).is_err());
         assert!(Snapshot::decode(&encoded.state[..encoded.state.len() / 2], &model).is_err());

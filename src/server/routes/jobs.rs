@@ -98,7 +98,7 @@ pub async fn create_sequence_job(
     let input = job_input(sequence, &parts, &app, options.smoothing()?)?;
     let id = match &app.queue {
         // Any replica's workers may take it.
-        Some(queue) => queue.submit(&input).await?,
+        Some(queue) => queue.submit(&input, &client).await?,
         None => {
             let share = app.shares.jobs.take(&client)?;
             app.jobs.start(input, &app.pool, share)?.id.clone()
