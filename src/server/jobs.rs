@@ -90,7 +90,7 @@ pub enum Results {
     /// A file of this replica's.
     File(BufWriter<File>),
     /// The shared store, in chunks of whole lines.
-    Store(super::queue::StoredResults),
+    Store(Box<super::queue::StoredResults>),
 }
 
 impl Results {
@@ -134,21 +134,43 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
+impl JobStatus {
+    /// The status of a job of `frames` frames that needs `work` fits and
+    /// has `done` of them.
+    pub fn of(
+        id: &str,
+        state: JobState,
+        frames: usize,
+        work: usize,
+        done: usize,
+        error: Option<String>,
+    ) -> JobStatus {
+        JobStatus {
+            id: id.to_string(),
+            state,
+            progress: if work == 0 {
+                1.0
+            } else {
+                done as f64 / work as f64
+            },
+            frames,
+            frames_done: done * frames / work.max(1),
+            error,
+        }
+    }
+}
+
 impl Job {
     pub fn status(&self) -> JobStatus {
         let p = lock(&self.progress);
-        JobStatus {
-            id: self.id.clone(),
-            state: p.state,
-            progress: if self.work == 0 {
-                1.0
-            } else {
-                p.done as f64 / self.work as f64
-            },
-            frames: self.frames,
-            frames_done: p.done * self.frames / self.work.max(1),
-            error: p.error.clone(),
-        }
+        JobStatus::of(
+            &self.id,
+            p.state,
+            self.frames,
+            self.work,
+            p.done,
+            p.error.clone(),
+        )
     }
 
     /// The descriptors in `layout` from frame `from` on, with their media
@@ -534,7 +556,7 @@ impl JobRegistry {
         results: super::queue::StoredResults,
     ) -> Result<Arc<Job>, ApiError> {
         self.run(id, input, pool, None, || {
-            Ok((Results::Store(results), None))
+            Ok((Results::Store(Box::new(results)), None))
         })
     }
 

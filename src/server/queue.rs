@@ -420,18 +420,9 @@ impl JobQueue {
 
     pub async fn status(&self, id: &str) -> Result<JobStatus, ApiError> {
         let m = self.meta(id).await?;
-        Ok(JobStatus {
-            id: id.to_string(),
-            state: m.state,
-            progress: if m.work == 0 {
-                1.0
-            } else {
-                m.done as f64 / m.work as f64
-            },
-            frames: m.frames,
-            frames_done: m.done * m.frames / m.work.max(1),
-            error: m.error,
-        })
+        Ok(JobStatus::of(
+            id, m.state, m.frames, m.work, m.done, m.error,
+        ))
     }
 
     /// A job's descriptors, as [`super::jobs::Job::download`] gives them,

@@ -574,35 +574,28 @@ impl SessionRegistry {
             .or_default()
             .clone();
         let _restoring = gate.lock().await;
-        let found = self.take_over(store, id, pool, share).await;
+        let found = async {
+            // Another request may have taken it over while this one waited.
+            if let Ok(session) = self.get(id) {
+                return Ok(session);
+            }
+            let snapshot = match store.take_over(id).await {
+                Ok(Some(snapshot)) => snapshot,
+                Ok(None) => return Err(ApiError::NotFound(format!("no session {id:?}"))),
+                Err(e @ StoreError::Held(..)) => {
+                    return Err(ApiError::Unavailable(format!("{e}; try again later")));
+                }
+                Err(e) => return Err(ApiError::Unavailable(e.to_string())),
+            };
+            let restored = self.restored(id, snapshot, pool, share()?);
+            if restored.is_err() {
+                let _ = store.release(id).await;
+            }
+            restored
+        }
+        .await;
         lock(&self.restoring).remove(id);
         found
-    }
-
-    async fn take_over(
-        &self,
-        store: &Store,
-        id: &str,
-        pool: &WorkerPool,
-        share: impl FnOnce() -> Result<Share, ApiError>,
-    ) -> Result<Arc<Session>, ApiError> {
-        // Another request may have taken it over while this one waited.
-        if let Ok(session) = self.get(id) {
-            return Ok(session);
-        }
-        let snapshot = match store.take_over(id).await {
-            Ok(Some(snapshot)) => snapshot,
-            Ok(None) => return Err(ApiError::NotFound(format!("no session {id:?}"))),
-            Err(e @ StoreError::Held(..)) => {
-                return Err(ApiError::Unavailable(format!("{e}; try again later")));
-            }
-            Err(e) => return Err(ApiError::Unavailable(e.to_string())),
-        };
-        let restored = self.restored(id, snapshot, pool, share()?);
-        if restored.is_err() {
-            let _ = store.release(id).await;
-        }
-        restored
     }
 
     /// A session carried on from its snapshot, added here. Not async: the

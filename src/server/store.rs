@@ -100,7 +100,8 @@ pub struct Encoded {
 }
 
 impl Encoded {
-    pub fn len(&self) -> usize {
+    /// Bytes to write.
+    pub fn bytes(&self) -> usize {
         self.state.len() + self.model.as_ref().map_or(0, Vec::len)
     }
 
@@ -593,7 +594,7 @@ impl Store {
             .await?;
         metrics::histogram!("glovetrack_snapshot_write_seconds")
             .record(start.elapsed().as_secs_f64());
-        metrics::counter!("glovetrack_snapshot_bytes_total").increment(snapshot.len() as u64);
+        metrics::counter!("glovetrack_snapshot_bytes_total").increment(snapshot.bytes() as u64);
         self.written.fetch_add(1, Ordering::Relaxed);
         Ok(match kept {
             1 => Saved::Kept,
@@ -798,10 +799,10 @@ mod tests {
         let state_only = snapshot_of(&uninterrupted, Some(&last), false);
         assert!(state_only.model.is_none());
         assert!(
-            state_only.len() < now.len() / 2,
+            state_only.bytes() < now.bytes() / 2,
             "{} of {}",
-            state_only.len(),
-            now.len()
+            state_only.bytes(),
+            now.bytes()
         );
         let restored = Snapshot::decode(&state_only.state, now.model.as_ref().unwrap()).unwrap();
         assert_eq!(restored.replica, "a");
