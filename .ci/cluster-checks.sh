@@ -36,9 +36,7 @@ echo "== 1. a replica killed mid-stream"
   --compare --sequence "$WORK/drill.json" --json >"$WORK/kill.json" &
 load=$!
 sleep 5
-victim=$(busiest_replica)
-kill -9 "${replica_pid[$victim]}"
-echo "killed r$victim"
+kill_busiest_replica
 wait $load
 python3 - "$WORK/kill.json" <<'EOF'
 import json, sys
@@ -109,9 +107,7 @@ ready=$(curl -s -m 5 -o /dev/null -w '%{http_code}' "127.0.0.1:$(replica_port 1)
 echo "store back: /readyz $ready"
 [ "$ready" = 200 ] || fail "not ready with the store back"
 # Sessions wrote their snapshots again: a replica may still die.
-victim=$(busiest_replica)
-kill -9 "${replica_pid[$victim]}"
-echo "killed r$victim"
+kill_busiest_replica
 wait $load
 python3 - "$WORK/redis.json" <<'EOF'
 import json, sys

@@ -80,3 +80,10 @@ busiest_replica() {
     echo "${streams:-0} $n"
   done | sort -rn | awk 'NR == 1 {print $2}'
 }
+
+# SIGKILL to the busiest replica; its number is left in `victim`.
+kill_busiest_replica() {
+  victim=$(busiest_replica)
+  kill -9 "${replica_pid[$victim]}"
+  echo "killed r$victim"
+}
