@@ -323,7 +323,8 @@ test('a stream whose connection breaks reconnects with backoff and resumes; a de
   // tracker, counting on.
   assert.deepEqual(log.descriptors.map((d) => d.frame), [...Array(16).keys()]);
   assert.deepEqual(log.descriptors.map((d) => d.context), [...Array(10).keys(), 14, 15, 16, 17, 18, 19]);
-  assert.deepEqual(log.descriptors.slice(10).map((d) => d.seq), [0, 1, 2, 3, 4, 5], 'seq counts from 0 per connection');
+  assert.deepEqual(log.descriptors.slice(10).map((d) => d.seq), [10, 11, 12, 13, 14, 15],
+    'seq goes on counting on the new connection (?seq=)');
   assert.ok(relay.connections > connectionsBefore);
 
   // Deleting the session closes the stream with 4404, and it stays closed.
