@@ -12,6 +12,8 @@
 #      killed replica's sessions still move.
 #   4. A session created on one replica is found through a second and
 #      deleted through a third, for good.
+#   5. A replica drained with SIGTERM mid-stream hands its sessions over:
+#      their clients reconnect at once and lose nothing.
 # Usage: .ci/cluster-checks.sh target/release/glovetrack
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -131,4 +133,25 @@ again=$(code -XDELETE "127.0.0.1:$(replica_port 1)/v1/sessions/$id")
 echo "found through another replica $held, deleted through a third $deleted, then $after, deleted again $again"
 [ "$held" = 200 ] && [ "$deleted" = 204 ] && [ "$after" = 404 ] && [ "$again" = 404 ] ||
   fail "the session was not deleted everywhere"
+echo "== 5. a replica drained with SIGTERM mid-stream"
+"$BIN" loadtest --addr "127.0.0.1:$NGINX_PORT" --sessions 20 --seconds 10 --reconnect 30 \
+  --compare --sequence "$WORK/drill.json" --json >"$WORK/drain.json" &
+load=$!
+sleep 4
+victim=$(busiest_replica)
+kill -TERM "${replica_pid[$victim]}"
+echo "SIGTERM to r$victim"
+wait $load
+python3 - "$WORK/drain.json" <<'EOF'
+import json, sys
+r = json.load(open(sys.argv[1]))
+same = r["after_reconnecting"]["from_same_frames_mm"]
+print(f"reconnections {r['reconnects']}: p50 {r['reconnect_p50_ms']:.0f} ms, p99 {r['reconnect_p99_ms']:.0f} ms; "
+      f"frames lost {r['lost']}, not sent while reconnecting {r['skipped']}; from the same frames max {same['max']:.3f} mm")
+assert r["reconnects"] >= 1 and r["errors"] == 0, r
+# A drained replica hands its sessions over: no lease to wait out, nothing lost.
+assert r["reconnect_p99_ms"] < 500, r
+assert r["lost"] == 0, r
+assert same["max"] < 0.01, same
+EOF
 echo "cluster checks passed"
