@@ -13,7 +13,7 @@ install_servers() {
     local sudo=""
     if [ "$(id -u)" != 0 ]; then sudo="sudo"; fi
     $sudo apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq redis-server nginx-light >/dev/null
+    DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends redis-server nginx-light >/dev/null
   fi
   export PATH="$PATH:/usr/sbin"
 }

@@ -242,8 +242,10 @@ impl Session {
 
     /// Stages a snapshot every `snapshot_every` frames.
     fn stage_snapshot(&self, tracker: &Tracker, progress: &mut Progress) {
+        // A session that left this replica writes nothing more.
         if let Some(store) = &self.store
             && tracker.frames() % self.snapshot_every == 0
+            && !self.removed.is_cancelled()
         {
             let start = Instant::now();
             if let Some(encoded) = self.snapshot(tracker, progress, false) {
