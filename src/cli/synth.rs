@@ -66,6 +66,10 @@ pub struct SynthArgs {
     /// A full generator configuration as JSON; the flags above override it.
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Draw (and write into the sequence) this glove file instead of the
+    /// standard glove of its kind: another glove's palette or dimensions.
+    #[arg(long, value_name = "GLOVE.json")]
+    pub glove_file: Option<PathBuf>,
     /// Render glove frames into this folder and write `image` frames.
     #[arg(long)]
     pub images: Option<PathBuf>,
@@ -134,6 +138,15 @@ pub fn config_of(args: &SynthArgs) -> Result<SynthConfig, CliError> {
 pub fn run(args: SynthArgs) -> Result<(), CliError> {
     let config = config_of(&args)?;
     let mut seq = synth::generate(&config).map_err(|e| CliError::Input(e.to_string()))?;
+    if let Some(path) = &args.glove_file {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| CliError::Other(format!("{}: {e}", path.display())))?;
+        let glove: serde_json::Value = serde_json::from_str(&text)
+            .map_err(|e| CliError::Input(format!("{}: {e}", path.display())))?;
+        let spec = glovetrack_core::sequence::GloveSpec::Inline(glove);
+        Glove::from_spec(&spec).map_err(|e| CliError::Input(format!("{}: {e}", path.display())))?;
+        seq.glove = spec;
+    }
     if let Some(dir) = &args.images {
         render_frames(&mut seq, dir, &args.output, config.seed)?;
     }
