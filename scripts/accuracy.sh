@@ -8,12 +8,9 @@
 # Usage: scripts/accuracy.sh [SEED...]   (default seeds 901-904; tune on others)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-cargo build --release --quiet
-G=target/release/glovetrack
-dir=$(mktemp -d)
-trap 'rm -rf "$dir"' EXIT
-seeds=("${@:-901 902 903 904}")
-seeds=(${seeds[@]})
+SEEDS="$*" DEFAULT_SEEDS="901 902 903 904"
+# shellcheck source=measure.sh
+. scripts/measure.sh
 for s in "${seeds[@]}"; do
   $G synth --frames 300 --seed "$s" --occlusion --proportion-jitter 0.05 -o "$dir/exact-right-vga-$s.json"
   $G synth --frames 300 --seed "$s" --occlusion --proportion-jitter 0.05 --hand left --camera hd720 -o "$dir/exact-left-hd720-$s.json"

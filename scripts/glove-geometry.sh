@@ -11,12 +11,9 @@
 # tune on others). FRAMES (default 300) sets each sequence's length.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-cargo build --release --quiet
-G=target/release/glovetrack
-dir=$(mktemp -d)
-trap 'rm -rf "$dir"' EXIT
-seeds=("${@:-901 902 903 904}")
-seeds=(${seeds[@]})
+SEEDS="$*" DEFAULT_SEEDS="901 902 903 904"
+# shellcheck source=measure.sh
+. scripts/measure.sh
 frames=${FRAMES:-300}
 
 mpjpe() { "$G" eval --json "$@" | python3 -c 'import json, sys; print(round(json.load(sys.stdin)["mpjpe_mm"], 2))'; }

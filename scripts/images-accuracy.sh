@@ -11,12 +11,9 @@
 # CAMERA (default vga; hd720, hd1080) the camera preset.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-cargo build --release --quiet
-G=target/release/glovetrack
-dir=$(mktemp -d)
-trap 'rm -rf "$dir"' EXIT
-seeds=("${@:-901 902 903 904}")
-seeds=(${seeds[@]})
+SEEDS="$*" DEFAULT_SEEDS="901 902 903 904"
+# shellcheck source=measure.sh
+. scripts/measure.sh
 frames=${FRAMES:-300}
 camera=${CAMERA:-vga}
 for s in "${seeds[@]}"; do

@@ -7,12 +7,9 @@
 # Usage: scripts/simple-glove.sh [SEED...]   (default seeds 921-924; tune on others)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-cargo build --release --quiet
-G=target/release/glovetrack
-dir=$(mktemp -d)
-trap 'rm -rf "$dir"' EXIT
-seeds=("${@:-921 922 923 924}")
-seeds=(${seeds[@]})
+SEEDS="$*" DEFAULT_SEEDS="921 922 923 924"
+# shellcheck source=measure.sh
+. scripts/measure.sh
 for s in "${seeds[@]}"; do
   for glove in unique simple; do
     $G synth --frames 300 --seed "$s" --occlusion --proportion-jitter 0.05 --glove $glove -o "$dir/$glove-$s.json"
