@@ -2583,3 +2583,31 @@ async fn a_causal_jobs_descriptors_can_be_read_while_it_runs_from_a_cursor() {
     );
     app.shutdown().await;
 }
+
+#[tokio::test]
+async fn behind_a_trusted_proxy_each_forwarded_address_has_its_own_share() {
+    let create = |app: &TestApp, forwarded: &'static str| {
+        let request = app
+            .http
+            .post(app.url("/v1/sessions"))
+            .header("x-forwarded-for", forwarded)
+            .json(&json!({"camera": Camera::vga()}));
+        async move { request.send().await.unwrap().status() }
+    };
+    let proxied = spawn_app_with(|c| {
+        c.max_sessions_per_client = 1;
+        c.trusted_proxies = vec!["127.0.0.1".parse().unwrap()];
+    })
+    .await;
+    // The last entry is the one the proxy appended; earlier ones are the client's say.
+    assert_eq!(create(&proxied, "198.51.100.7").await, 201);
+    assert_eq!(create(&proxied, "203.0.113.9, 198.51.100.8").await, 201);
+    assert_eq!(create(&proxied, "198.51.100.8").await, 429);
+    assert_eq!(create(&proxied, "198.51.100.8, 198.51.100.7").await, 429);
+    proxied.shutdown().await;
+    // From an address not trusted, the header is ignored: one client.
+    let direct = spawn_app_with(|c| c.max_sessions_per_client = 1).await;
+    assert_eq!(create(&direct, "198.51.100.7").await, 201);
+    assert_eq!(create(&direct, "198.51.100.8").await, 429);
+    direct.shutdown().await;
+}
