@@ -169,7 +169,7 @@ pub struct Quality {
     /// Each joint angle's standard deviation (radians) as this frame's
     /// markers and constraints alone determine it, without the motion
     /// term: about `angles.unmeasured_sigma` for an angle they leave free.
-    /// What [`crate::track::smooth_angles`] weighs the frame by; absent for
+    /// What [`crate::track::steady_poses`] weighs the frame by; absent for
     /// a lost frame or with the steadying off.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub angle_sd: Option<PerAngle>,
@@ -249,19 +249,32 @@ impl Descriptor {
     pub fn set_pose(&mut self, hand: &HandGeometry, camera: &Camera, pose: &Pose) -> Kinematics {
         let mut kinematics = Kinematics::default();
         kinematics.update(hand, pose);
-        let points = &kinematics.points;
-        self.params = Params::from_pose(pose);
-        self.joints = points.map(|p| [p.x, p.y, p.z]);
-        self.projected = points.map(|p| {
-            let uv = camera.project(&p);
-            [uv.x, uv.y]
-        });
+        (self.params, self.joints, self.projected) = placed(&kinematics, camera, pose);
         self.orientations = kinematics.joint_rotations().map(|r| {
             let q = UnitQuaternion::from_rotation_matrix(&r);
             [q.w, q.i, q.j, q.k]
         });
         kinematics
     }
+}
+
+/// The params of `pose`, and its joints and their image points, from its
+/// `kinematics` (what [`Descriptor::set_pose`] writes besides orientations).
+pub(crate) fn placed(
+    kinematics: &Kinematics,
+    camera: &Camera,
+    pose: &Pose,
+) -> (Params, [[f64; 3]; NUM_JOINTS], [[f64; 2]; NUM_JOINTS]) {
+    let points = &kinematics.points;
+    let projected = points.map(|p| {
+        let uv = camera.project(&p);
+        [uv.x, uv.y]
+    });
+    (
+        Params::from_pose(pose),
+        points.map(|p| [p.x, p.y, p.z]),
+        projected,
+    )
 }
 
 /// How one finger's candidates were sorted onto the points the glove marks

@@ -15,7 +15,8 @@ use std::time::{Duration, Instant};
 use axum::body::Body;
 use glovetrack_core::layout::{Layout, RecordingWriter};
 use glovetrack_core::track::{
-    PassFrame, Smoothing, combine_passes, reversed_time, steady_recording,
+    PassFrame, Smoothing, SteadyFrame, combine_passes, reversed_time, steady_frame, steady_poses,
+    steady_recording,
 };
 use glovetrack_core::{Camera, Descriptor, HandGeometry, Observation, Tracker};
 use serde::Serialize;
@@ -268,7 +269,7 @@ struct Run {
     passes: Option<Passes>,
     /// The descriptors held back to be steadied; `None` when
     /// each is written as it is fitted.
-    held: Option<Vec<Descriptor>>,
+    held: Option<Held>,
 }
 
 struct Passes {
@@ -292,7 +293,7 @@ impl Run {
             let d = fit_frame(&mut self.tracker, *t, observations, FrameSource::Job)?;
             return Ok(match &mut self.held {
                 Some(held) => {
-                    held.push(d);
+                    held.push(&d)?;
                     None
                 }
                 None => Some(d),
@@ -324,19 +325,78 @@ impl Run {
         Ok(None)
     }
 
-    /// The descriptors held back, smoothed, once every fit is done (as
-    /// `track_recording`).
-    fn combined(&mut self) -> Vec<Descriptor> {
-        let mut descriptors = match (self.passes.take(), self.held.take()) {
-            (Some(Passes { ahead, mut behind }), _) => {
-                behind.reverse();
-                combine_passes(&self.tracker, ahead, behind, &self.frames)
-            }
-            (None, Some(held)) => held,
-            (None, None) => return Vec::new(),
+    /// Once every fit is done, the descriptors held back, steadied or
+    /// smoothed (as `track_recording`), each given to `emit` in order.
+    fn finish(
+        &mut self,
+        mut emit: impl FnMut(&Descriptor) -> Result<(), ApiError>,
+    ) -> Result<(), ApiError> {
+        if let Some(Passes { ahead, mut behind }) = self.passes.take() {
+            behind.reverse();
+            let mut descriptors = combine_passes(&self.tracker, ahead, behind, &self.frames);
+            steady_recording(&self.tracker, &mut descriptors, &self.frames);
+            return descriptors.iter().try_for_each(emit);
+        }
+        let Some(mut held) = self.held.take() else {
+            return Ok(());
         };
-        steady_recording(&self.tracker, &mut descriptors, &self.frames);
-        descriptors
+        // The poses from what steadying needs of each frame; each
+        // descriptor is then read back, finished and written in turn.
+        let poses = steady_poses(&self.tracker, &held.steady);
+        for (line, pose) in held.read_back()?.zip(&poses) {
+            let mut d = line?;
+            steady_frame(&self.tracker, &mut d, pose.as_ref(), &self.frames);
+            emit(&d)?;
+        }
+        Ok(())
+    }
+}
+
+/// A steadied job's descriptors while it runs: what steadying needs of
+/// each in memory (a tenth of a descriptor), the descriptors themselves in
+/// a file beside the results, so a long recording is not held in memory.
+struct Held {
+    steady: Vec<SteadyFrame>,
+    file: BufWriter<File>,
+    path: PathBuf,
+}
+
+impl Held {
+    fn new(path: PathBuf) -> Result<Held, ApiError> {
+        Ok(Held {
+            file: create_results(&path)?,
+            steady: Vec::new(),
+            path,
+        })
+    }
+
+    fn push(&mut self, d: &Descriptor) -> Result<(), ApiError> {
+        self.steady.push(SteadyFrame::of(d));
+        serde_json::to_writer(&mut self.file, d)
+            .map_err(|e| ApiError::Internal(format!("held descriptors: {e}")))?;
+        self.file
+            .write_all(b"\n")
+            .map_err(|e| ApiError::Internal(format!("held descriptors: {e}")))
+    }
+
+    /// The descriptors in order; the file goes when `self` does.
+    fn read_back(
+        &mut self,
+    ) -> Result<impl Iterator<Item = Result<Descriptor, ApiError>> + use<>, ApiError> {
+        let fail = |e: std::io::Error| ApiError::Internal(format!("held descriptors: {e}"));
+        self.file.flush().map_err(fail)?;
+        let reader = File::open(&self.path).map_err(fail)?;
+        Ok(BufReader::new(reader).lines().map(move |line| {
+            let line = line.map_err(fail)?;
+            serde_json::from_str(&line)
+                .map_err(|e| ApiError::Internal(format!("held descriptors: {e}")))
+        }))
+    }
+}
+
+impl Drop for Held {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
     }
 }
 
@@ -451,10 +511,8 @@ fn step(job: Arc<Job>, mut run: Run, lane: Arc<Lane>) {
         return;
     }
     if run.next == work {
-        for d in run.combined() {
-            if let Err(e) = append_line(&job, &d) {
-                return job.finish(JobState::Failed, Some(e.to_string()));
-            }
+        if let Err(e) = run.finish(|d| append_line(&job, d)) {
+            return job.finish(JobState::Failed, Some(e.to_string()));
         }
         lock(&job.progress).hand = Some(run.tracker.hand().clone());
         return job.finish(JobState::Done, None);
@@ -596,7 +654,14 @@ impl JobRegistry {
                 behind: Vec::with_capacity(input.frames.len()),
             }),
             held: (input.smoothing == Smoothing::Steadied)
-                .then(|| Vec::with_capacity(input.frames.len())),
+                .then(|| {
+                    Held::new(
+                        self.limits
+                            .dir
+                            .join(format!("glovetrack-job-{id}.held.jsonl")),
+                    )
+                })
+                .transpose()?,
             frames: input.frames,
             next: 0,
         };

@@ -46,7 +46,7 @@ impl Default for BudgetConfig {
 }
 
 /// Zero-lag smoothing of the hand's depth over a recording
-/// ([`crate::track::smooth_depth`]). Depth is the worst-measured direction:
+/// ([`crate::track::steady_poses`]). Depth is the worst-measured direction:
 /// on noisy markers it wanders by centimetres from frame to frame while the
 /// image position holds, and a recording has the frames after each one to
 /// steady it. A constant-velocity Kalman filter with a Rauch–Tung–Striebel
@@ -90,7 +90,7 @@ impl Default for DepthSmoothingConfig {
 }
 
 /// Zero-lag smoothing of the joint angles over a recording
-/// ([`crate::track::smooth_angles`]). A fit from one image is least sure of
+/// ([`crate::track::steady_poses`]). A fit from one image is least sure of
 /// the angles its markers barely constrain (a phalanx turning toward or away
 /// from the camera moves its marker by little), and those are the ones
 /// that wander from frame to frame. Each angle runs through its own

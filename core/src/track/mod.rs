@@ -14,7 +14,7 @@ pub use config::{
 };
 pub use predict::Motion;
 pub use smooth::{
-    PassFrame, Smoothing, combine_passes, reversed_time, smooth_angles, smooth_depth,
+    PassFrame, Smoothing, SteadyFrame, combine_passes, reversed_time, steady_frame, steady_poses,
     steady_recording, track_recording, track_recording_and_hand, track_smoothed,
 };
 pub use start::START_SHAPES;

@@ -14,7 +14,8 @@ use nalgebra::Vector3;
 
 use super::correspondence::MIN_PALM_ANCHORS;
 use super::{DepthSmoothingConfig, Tracker};
-use crate::descriptor::{Descriptor, Status};
+use crate::descriptor::{Descriptor, Params, PerAngle, Status, placed};
+use crate::model::kinematics::Kinematics;
 use crate::model::{HandGeometry, Joint, NUM_ANGLES, NUM_JOINTS, Pose};
 use crate::sequence::{Label, Observation};
 
@@ -84,23 +85,144 @@ pub fn track_recording_and_hand(
     (descriptors, tracker.hand().clone())
 }
 
-/// Steadies a recording's descriptors in place: the joint angles
-/// ([`smooth_angles`]), then the depth ([`smooth_depth`]), then each
-/// frame's RMS measured again. `tracker` is the one that tracked the frames
-/// (for the marker model the RMS is measured against); `frames` are their
+/// Steadies a recording's descriptors in place: the joint angles, then the
+/// depth ([`steady_poses`]), then each frame's RMS measured again
+/// ([`steady_frame`]). `tracker` is the one that tracked the frames (for
+/// the marker model the RMS is measured against); `frames` are their
 /// timestamps and candidates.
 pub fn steady_recording(
     tracker: &Tracker,
     descriptors: &mut [Descriptor],
     frames: &[(f64, Vec<Observation>)],
 ) {
-    smooth_angles(tracker, descriptors);
-    smooth_depth(tracker, descriptors);
-    for d in descriptors.iter_mut().filter(|d| d.status != Status::Lost) {
-        if let Some((_, observations)) = frames.get(d.frame as usize) {
-            let markers = tracker.project_all(&d.params.to_pose());
-            d.quality.rms_px = rms_to_nearest(&d.used, &markers, observations);
+    let steady: Vec<SteadyFrame> = descriptors.iter().map(SteadyFrame::of).collect();
+    let poses = steady_poses(tracker, &steady);
+    for (d, pose) in descriptors.iter_mut().zip(&poses) {
+        steady_frame(tracker, d, pose.as_ref(), frames);
+    }
+}
+
+/// What steadying needs of one frame's descriptor: a recording too long to
+/// hold as descriptors is steadied from these (a tenth of the size), and
+/// each descriptor finished on its own with [`steady_frame`].
+#[derive(Clone, Debug)]
+pub struct SteadyFrame {
+    t: f64,
+    params: Params,
+    angle_sd: Option<PerAngle>,
+    /// The depth measurement's inputs that a new pose leaves alone.
+    lost: bool,
+    rms_px: f64,
+    markers: usize,
+    palm_markers: usize,
+    unanchored: bool,
+    /// The joints' centroid and the image spread as fitted.
+    centroid: [f64; 3],
+    spread_px: f64,
+}
+
+impl SteadyFrame {
+    pub fn of(d: &Descriptor) -> SteadyFrame {
+        let (centroid, spread_px) = centroid_and_spread(&d.joints, &d.projected);
+        SteadyFrame {
+            t: d.t,
+            params: d.params,
+            angle_sd: d.quality.angle_sd,
+            lost: d.status == Status::Lost,
+            rms_px: d.quality.rms_px,
+            markers: d.used.len(),
+            palm_markers: d.used.iter().filter(|j| j.is_palm()).count(),
+            unanchored: !d.correspondence.is_empty(),
+            centroid: centroid.into(),
+            spread_px,
         }
+    }
+}
+
+/// The steadied pose of each frame: the joint angles smoothed over the
+/// recording (see [`crate::track::AngleSmoothingConfig`]; each frame
+/// counts by the variance its own markers and constraints gave the angle,
+/// `quality.angle_sd`, and frames without one, lost, are carried across),
+/// then the hand's depth (see [`crate::track::DepthSmoothingConfig`]: each
+/// hand moves along its centroid's view ray to the smoothed depth, as a
+/// whole, so its shape and its image position stay; each frame counts by
+/// its fit's RMS). `None` where a frame keeps its pose.
+pub fn steady_poses(tracker: &Tracker, frames: &[SteadyFrame]) -> Vec<Option<Pose>> {
+    let mut poses: Vec<Option<Pose>> = vec![None; frames.len()];
+    let times: Vec<f64> = frames.iter().map(|f| f.t).collect();
+    // What the depth pass sees: the frame's params, centroid and spread
+    // after the angle pass.
+    let mut params: Vec<Params> = frames.iter().map(|f| f.params).collect();
+    let mut shape: Vec<([f64; 3], f64)> =
+        frames.iter().map(|f| (f.centroid, f.spread_px)).collect();
+    let angles = &tracker.config().angles;
+    if angles.enabled && frames.iter().any(|f| f.angle_sd.is_some()) {
+        let mut smoothed: Vec<Pose> = frames.iter().map(|f| f.params.to_pose()).collect();
+        let mut measured = vec![None; frames.len()];
+        for a in 0..NUM_ANGLES {
+            for (m, (f, pose)) in measured.iter_mut().zip(frames.iter().zip(&smoothed)) {
+                *m = f
+                    .angle_sd
+                    .as_ref()
+                    .map(|sd| (pose.angles[a], sd.0[a] * sd.0[a]));
+            }
+            let values = rts_scalar(&times, &measured, angles.acceleration, angles.outlier_gate);
+            for ((pose, m), value) in smoothed.iter_mut().zip(&measured).zip(values) {
+                if let (Some(_), Some(value)) = (m, value) {
+                    pose.angles[a] = value;
+                }
+            }
+        }
+        let mut kinematics = Kinematics::default();
+        for (i, (f, pose)) in frames.iter().zip(smoothed).enumerate() {
+            if f.angle_sd.is_some() {
+                kinematics.update(tracker.hand(), &pose);
+                let (p, joints, projected) = placed(&kinematics, tracker.camera(), &pose);
+                let (centroid, spread) = centroid_and_spread(&joints, &projected);
+                params[i] = p;
+                shape[i] = (centroid.into(), spread);
+                poses[i] = Some(pose);
+            }
+        }
+    }
+    let depth = &tracker.config().depth;
+    let measured: Vec<Option<(f64, f64)>> = frames
+        .iter()
+        .zip(&shape)
+        .map(|(f, (centroid, spread))| depth_measurement(f, centroid, *spread, depth))
+        .collect();
+    let smoothed = rts_scalar(&times, &measured, depth.acceleration, depth.outlier_gate);
+    for (i, (m, z)) in measured.iter().zip(smoothed).enumerate() {
+        let (Some((measured_depth, variance)), Some(z)) = (m, z) else {
+            continue;
+        };
+        let limit = depth.max_shift_sigmas * variance.sqrt();
+        let shift = Vector3::from(shape[i].0)
+            * ((z - measured_depth).clamp(-limit, limit) / measured_depth);
+        let mut pose = params[i].to_pose();
+        pose.position += shift;
+        poses[i] = Some(pose);
+    }
+    poses
+}
+
+/// Finishes one descriptor of a steadied recording: its pose from
+/// [`steady_poses`] if it has one (its velocities stay the tracker's),
+/// then its RMS measured again against its frame's candidates.
+pub fn steady_frame(
+    tracker: &Tracker,
+    d: &mut Descriptor,
+    pose: Option<&Pose>,
+    frames: &[(f64, Vec<Observation>)],
+) {
+    if let Some(pose) = pose {
+        d.set_pose(tracker.hand(), tracker.camera(), pose);
+    }
+    if d.status != Status::Lost
+        && let Some((_, observations)) = frames.get(d.frame as usize)
+    {
+        let markers = tracker.project_all(&d.params.to_pose());
+        d.quality.rms_px = rms_to_nearest(&d.used, &markers, observations);
     }
 }
 
@@ -299,102 +421,49 @@ fn rms_to_nearest(
     if n == 0 { 0.0 } else { (sum / n as f64).sqrt() }
 }
 
-/// Steadies the hand's depth over a recording's descriptors, in place
-/// (see [`crate::track::DepthSmoothingConfig`]): each hand moves along its
-/// centroid's view ray to the smoothed depth, as a whole, so its shape and
-/// its image position stay. Each frame counts by its fit's RMS, so the
-/// RMS is left as the fit had it ([`steady_recording`] measures it again).
-pub fn smooth_depth(tracker: &Tracker, descriptors: &mut [Descriptor]) {
-    let config = &tracker.config().depth;
-    let measured: Vec<Option<(f64, f64)>> = descriptors
-        .iter()
-        .map(|d| depth_measurement(d, config))
-        .collect();
-    let times: Vec<f64> = descriptors.iter().map(|d| d.t).collect();
-    let smoothed = rts_scalar(&times, &measured, config.acceleration, config.outlier_gate);
-    for ((d, m), z) in descriptors.iter_mut().zip(&measured).zip(smoothed) {
-        let (Some((depth, variance)), Some(z)) = (m, z) else {
-            continue;
-        };
-        let limit = config.max_shift_sigmas * variance.sqrt();
-        let shift = centroid(d) * ((z - depth).clamp(-limit, limit) / depth);
-        let mut pose = d.params.to_pose();
-        pose.position += shift;
-        d.set_pose(tracker.hand(), tracker.camera(), &pose);
-    }
-}
-
-/// Steadies each joint angle over a recording's descriptors, in place (see
-/// [`crate::track::AngleSmoothingConfig`]): each frame counts by the
-/// variance its own markers and constraints gave the angle
-/// (`quality.angle_sd`); frames without one (lost) are carried across.
-pub fn smooth_angles(tracker: &Tracker, descriptors: &mut [Descriptor]) {
-    let config = &tracker.config().angles;
-    if !config.enabled || descriptors.iter().all(|d| d.quality.angle_sd.is_none()) {
-        return;
-    }
-    let times: Vec<f64> = descriptors.iter().map(|d| d.t).collect();
-    let mut poses: Vec<Pose> = descriptors.iter().map(|d| d.params.to_pose()).collect();
-    let mut measured = vec![None; descriptors.len()];
-    for a in 0..NUM_ANGLES {
-        for (m, (d, pose)) in measured.iter_mut().zip(descriptors.iter().zip(&poses)) {
-            *m = d
-                .quality
-                .angle_sd
-                .map(|sd| (pose.angles[a], sd.0[a] * sd.0[a]));
-        }
-        let smoothed = rts_scalar(&times, &measured, config.acceleration, config.outlier_gate);
-        for ((pose, m), value) in poses.iter_mut().zip(&measured).zip(smoothed) {
-            if let (Some(_), Some(value)) = (m, value) {
-                pose.angles[a] = value;
-            }
-        }
-    }
-    for (d, pose) in descriptors.iter_mut().zip(&poses) {
-        if d.quality.angle_sd.is_some() {
-            // Its velocities stay the tracker's.
-            d.set_pose(tracker.hand(), tracker.camera(), pose);
-        }
-    }
-}
-
-/// Mean of the 21 joints, camera frame.
-fn centroid(d: &Descriptor) -> Vector3<f64> {
-    d.joints
+/// The joints' centroid (camera frame) and the RMS spread of their image
+/// points about their mean, pixels.
+fn centroid_and_spread(
+    joints: &[[f64; 3]; NUM_JOINTS],
+    projected: &[[f64; 2]; NUM_JOINTS],
+) -> (Vector3<f64>, f64) {
+    let n = NUM_JOINTS as f64;
+    let centroid = joints
         .iter()
         .map(|p| Vector3::from(*p))
         .sum::<Vector3<f64>>()
-        / NUM_JOINTS as f64
-}
-
-/// A frame's centroid depth and its variance (m²), or `None` for a lost frame.
-fn depth_measurement(d: &Descriptor, config: &DepthSmoothingConfig) -> Option<(f64, f64)> {
-    if d.status == Status::Lost {
-        return None;
-    }
-    let depth = centroid(d).z;
-    let n = NUM_JOINTS as f64;
-    let mean = d
-        .projected
+        / n;
+    let mean = projected
         .iter()
         .fold([0.0, 0.0], |m, p| [m[0] + p[0] / n, m[1] + p[1] / n]);
-    let spread = (d
-        .projected
+    let spread = (projected
         .iter()
         .map(|p| (p[0] - mean[0]).powi(2) + (p[1] - mean[1]).powi(2))
         .sum::<f64>()
         / n)
         .sqrt();
+    (centroid, spread)
+}
+
+/// A frame's centroid depth and its variance (m²), or `None` for a lost frame.
+fn depth_measurement(
+    f: &SteadyFrame,
+    centroid: &[f64; 3],
+    spread: f64,
+    config: &DepthSmoothingConfig,
+) -> Option<(f64, f64)> {
+    if f.lost {
+        return None;
+    }
+    let depth = centroid[2];
     if depth <= 0.0 || spread < 1.0 {
         return None;
     }
     // Below this the RMS says more about the model than about the markers.
     const MIN_RMS_PX: f64 = 0.05;
-    let markers = (d.used.len().max(1) as f64).sqrt();
-    let mut sigma =
-        config.noise_scale * depth * d.quality.rms_px.max(MIN_RMS_PX) / (spread * markers);
-    let palm = d.used.iter().filter(|j| j.is_palm()).count();
-    if !d.correspondence.is_empty() && palm < MIN_PALM_ANCHORS {
+    let markers = (f.markers.max(1) as f64).sqrt();
+    let mut sigma = config.noise_scale * depth * f.rms_px.max(MIN_RMS_PX) / (spread * markers);
+    if f.unanchored && f.palm_markers < MIN_PALM_ANCHORS {
         sigma *= config.unanchored_scale;
     }
     Some((depth, sigma * sigma))
@@ -505,7 +574,12 @@ mod tests {
         let mut unanchored = anchored.clone();
         unanchored.used.retain(|j| !j.is_palm());
         let config = DepthSmoothingConfig::default();
-        let variance = |d: &Descriptor| depth_measurement(d, &config).unwrap().1;
+        let variance = |d: &Descriptor| {
+            let f = SteadyFrame::of(d);
+            depth_measurement(&f, &f.centroid, f.spread_px, &config)
+                .unwrap()
+                .1
+        };
         // The variance goes as 1 / markers, and as the scale² without the palm.
         let fewer = anchored.used.len() as f64 / unanchored.used.len() as f64;
         let ratio = variance(&unanchored) / variance(&anchored);
