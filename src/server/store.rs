@@ -21,7 +21,7 @@
 
 use std::collections::HashMap;
 use std::future::Future;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
@@ -216,6 +216,8 @@ pub enum StoreError {
     Unreachable(#[from] redis::RedisError),
     #[error("the store did not answer within {0:?}")]
     Timeout(Duration),
+    #[error("session {0:?} was deleted")]
+    Deleted(String),
     #[error("session {0:?} is held by replica {1:?}")]
     Held(String, String),
     #[error("the snapshot of session {0:?} cannot be read: {1}")]
@@ -332,8 +334,6 @@ pub struct Store {
     /// session however fast frames come, so memory stays bounded.
     pending: Mutex<HashMap<String, Encoded>>,
     wake: Notify,
-    /// Snapshots written.
-    pub written: AtomicU64,
 }
 
 struct Scripts {
@@ -372,7 +372,6 @@ impl Store {
             reachable: AtomicBool::new(true),
             pending: Mutex::new(HashMap::new()),
             wake: Notify::new(),
-            written: AtomicU64::new(0),
         }))
     }
 
@@ -384,11 +383,6 @@ impl Store {
     /// The client, for connections of their own (pub/sub, fitting threads).
     pub fn client(&self) -> &redis::Client {
         &self.client
-    }
-
-    /// Whether the last exchange with the store succeeded.
-    pub fn is_reachable(&self) -> bool {
-        self.reachable.load(Ordering::Relaxed)
     }
 
     /// Runs one call within the store timeout, noting whether the store answered.
@@ -458,7 +452,7 @@ impl Store {
             .await?;
         match answer {
             redis::Value::Int(1) => Ok(()),
-            redis::Value::Int(_) => Err(StoreError::Held(id.into(), "none: deleted".into())),
+            redis::Value::Int(_) => Err(StoreError::Deleted(id.into())),
             other => {
                 let owner: String = redis::from_redis_value(other).unwrap_or_default();
                 Err(StoreError::Held(id.into(), owner))
@@ -478,7 +472,7 @@ impl Store {
         loop {
             match self.claim(id).await {
                 Ok(()) => break,
-                Err(StoreError::Held(_, owner)) if owner.starts_with("none") => return Ok(None),
+                Err(StoreError::Deleted(_)) => return Ok(None),
                 Err(StoreError::Held(_, owner)) if Instant::now() < deadline => {
                     // A live owner hands the session over when asked; a dead
                     // one's heartbeat or lease runs out.
@@ -595,7 +589,6 @@ impl Store {
         metrics::histogram!("glovetrack_snapshot_write_seconds")
             .record(start.elapsed().as_secs_f64());
         metrics::counter!("glovetrack_snapshot_bytes_total").increment(snapshot.bytes() as u64);
-        self.written.fetch_add(1, Ordering::Relaxed);
         Ok(match kept {
             1 => Saved::Kept,
             2 => Saved::WithoutModel,
@@ -661,15 +654,6 @@ impl Store {
             }
         }
         outcome
-    }
-
-    /// Whether snapshots wait to be written.
-    pub fn has_pending(&self) -> bool {
-        !self
-            .pending
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .is_empty()
     }
 
     /// Renews this replica's heartbeat and the leases of `ids`.
