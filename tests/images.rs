@@ -148,6 +148,62 @@ fn calibrate_glove_writes_a_usable_glove_for_a_colour_cast() {
     assert!(white[0] > white[2] + 30, "{white:?}");
 }
 
+#[test]
+fn calibrate_glove_measures_discs_standing_proud_of_the_palm_from_a_recording() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    // The glove as sewn: its discs 0.02 hand lengths (3.7 mm) above the palm.
+    let mut sewn = Glove::unique();
+    sewn.surface.disc_height = 0.02;
+    std::fs::write(path("sewn.json"), serde_json::to_string(&sewn).unwrap()).unwrap();
+    let out = glovetrack(&[
+        "synth",
+        "--frames",
+        "150",
+        "--seed",
+        "1103",
+        "--images",
+        &path("frames"),
+        "--glove-file",
+        &path("sewn.json"),
+        "-o",
+        &path("recording.json"),
+    ]);
+    assert!(out.status.success(), "{out:?}");
+    // Measured against the glove file, which has them flat.
+    let out = glovetrack(&[
+        "calibrate-glove",
+        "--recording",
+        &path("recording.json"),
+        "--glove",
+        "unique",
+        "-o",
+        &path("measured.json"),
+    ]);
+    assert!(out.status.success(), "{out:?}");
+    let measured =
+        Glove::from_json(&std::fs::read_to_string(path("measured.json")).unwrap()).unwrap();
+    let nominal = Glove::unique().surface;
+    let change = measured.surface.palm_half_thickness + measured.surface.disc_height
+        - nominal.palm_half_thickness;
+    assert!(
+        (0.01..0.03).contains(&change),
+        "the discs measured {change} above the file's"
+    );
+
+    // Marker lists measure nothing of a glove: a one-line error.
+    let out = glovetrack(&["synth", "--frames", "5", "-o", &path("markers.json")]);
+    assert!(out.status.success(), "{out:?}");
+    let out = glovetrack(&[
+        "calibrate-glove",
+        "--recording",
+        &path("markers.json"),
+        "-o",
+        &path("none.json"),
+    ]);
+    one_line_error(&out, 2, "no image frames");
+}
+
 /// Renders a short smooth motion and tracks it three ways: through the
 /// images, through the rendered markers' true centres (as surface points),
 /// and through the joints' own projections (for the visible markers).

@@ -1,9 +1,12 @@
 //! `glovetrack calibrate-glove FRAMES... -o GLOVE.json`: a glove whose
-//! palette matches this camera and light, from frames of the real glove.
+//! palette matches this camera and light, from frames of the real glove;
+//! with `--recording`, its dimensions measured from a tracked recording.
 
 use std::path::PathBuf;
 
+use glovetrack_core::detect::Glove;
 use glovetrack_core::detect::calibrate::{CalibrationConfig, calibrate_palette};
+use glovetrack_core::sequence::GloveSpec;
 
 use super::CliError;
 use super::detect::load_glove;
@@ -12,20 +15,38 @@ use crate::io::image::{self as frames, SizeLimit};
 #[derive(clap::Args, Debug)]
 pub struct CalibrateArgs {
     /// Frames (PNG or JPEG) showing the glove under the light to calibrate for.
-    #[arg(required = true)]
+    #[arg(required_unless_present = "recording")]
     pub frames: Vec<PathBuf>,
     /// The glove whose palette to start from: `unique`, `simple` or a file.
     #[arg(long, default_value = "unique")]
     pub glove: String,
+    /// A sequence of image frames of the glove moving (INTERFACES §1): it is
+    /// tracked with the glove and the glove's dimensions (disc height, tube
+    /// radius, cap length) measured from it.
+    #[arg(long)]
+    pub recording: Option<PathBuf>,
     /// Where to write the calibrated glove JSON.
     #[arg(short = 'o', long)]
     pub output: PathBuf,
 }
 
 pub fn run(args: CalibrateArgs) -> Result<(), CliError> {
-    let glove = load_glove(&args.glove)?;
-    let mut decoded = Vec::with_capacity(args.frames.len());
-    for path in &args.frames {
+    let mut glove = load_glove(&args.glove)?;
+    if !args.frames.is_empty() {
+        glove = calibrate_colours(&glove, &args.frames)?;
+    }
+    if let Some(recording) = &args.recording {
+        glove = measure(&glove, recording)?;
+    }
+    let text = serde_json::to_string_pretty(&glove).map_err(|e| CliError::Other(e.to_string()))?;
+    std::fs::write(&args.output, text + "\n")
+        .map_err(|e| CliError::Other(format!("{}: {e}", args.output.display())))?;
+    Ok(())
+}
+
+fn calibrate_colours(glove: &Glove, paths: &[PathBuf]) -> Result<Glove, CliError> {
+    let mut decoded = Vec::with_capacity(paths.len());
+    for path in paths {
         let frame = frames::read(path, SizeLimit::default()).map_err(|e| match e {
             frames::FrameError::Io { .. } => CliError::Other(e.to_string()),
             e => CliError::Input(format!("{}: {e}", path.display())),
@@ -33,7 +54,7 @@ pub fn run(args: CalibrateArgs) -> Result<(), CliError> {
         decoded.push(frame);
     }
     let views: Vec<_> = decoded.iter().map(|f| f.view()).collect();
-    let (calibrated, fits) = calibrate_palette(&glove, &views, &CalibrationConfig::default())
+    let (calibrated, fits) = calibrate_palette(glove, &views, &CalibrationConfig::default())
         .map_err(|e| CliError::Input(e.to_string()))?;
     for fit in &fits {
         let seen = if fit.pixels == 0 {
@@ -43,9 +64,41 @@ pub fn run(args: CalibrateArgs) -> Result<(), CliError> {
         };
         eprintln!("{:>8}: {:?} -> {:?}{seen}", fit.name, fit.before, fit.after);
     }
-    let text =
-        serde_json::to_string_pretty(&calibrated).map_err(|e| CliError::Other(e.to_string()))?;
-    std::fs::write(&args.output, text + "\n")
-        .map_err(|e| CliError::Other(format!("{}: {e}", args.output.display())))?;
-    Ok(())
+    Ok(calibrated)
+}
+
+/// Tracks `recording` wearing `glove` and returns the glove as measured.
+fn measure(glove: &Glove, recording: &std::path::Path) -> Result<Glove, CliError> {
+    let (mut seq, hand) = crate::io::read_sequence(recording)?;
+    if seq.frames.iter().all(|f| f.markers.is_some()) {
+        return Err(CliError::Input(format!(
+            "{}: the recording has no image frames; a glove is measured from images",
+            recording.display()
+        )));
+    }
+    let spec = serde_json::to_value(glove).map_err(|e| CliError::Other(e.to_string()))?;
+    seq.glove = GloveSpec::Inline(spec);
+    let frames = crate::io::frame_sources(&seq, recording)?;
+    let mut tracker = frames.tracker(&seq, hand, Default::default());
+    for (i, frame) in seq.frames.iter().enumerate() {
+        tracker.track(frame.t, &frames.observations(i, frame)?);
+    }
+    let measured = tracker.glove_measurement().ok_or_else(|| {
+        CliError::Input(format!(
+            "{}: too few well-fitted frames of varied pose to measure the glove from \
+             ({} needed); record the hand turning and bending its fingers",
+            recording.display(),
+            tracker.config().glove.first_fit_keyframes
+        ))
+    })?;
+    let [thickness, radius, cap] = measured.factors;
+    eprintln!(
+        "measured from {} keyframes: palm half thickness {:+.4} of hand length, \
+         tube radii x{:.3}, caps x{:.3}",
+        measured.keyframes,
+        thickness,
+        radius.exp(),
+        cap.exp()
+    );
+    Ok(glove.with_measured(&measured.surface, &measured.sizes))
 }

@@ -263,8 +263,11 @@ impl Job {
 struct Run {
     tracker: Tracker,
     frames: Vec<(f64, Vec<Observation>)>,
-    /// Frame fits done so far: the forward pass, then (smoothed) the backward one.
+    /// Frame fits done so far: the pass that measures the glove (steadied
+    /// image jobs), the forward pass, then (smoothed) the backward one.
     next: usize,
+    /// Frames of the pass that measures the glove (0: none).
+    measuring: usize,
     /// When smoothed, the passes so far; `None` for a causal job.
     passes: Option<Passes>,
     /// The descriptors held back to be steadied; `None` when
@@ -279,7 +282,7 @@ struct Passes {
 
 impl Run {
     fn work(&self) -> usize {
-        self.frames.len() * if self.passes.is_some() { 2 } else { 1 }
+        self.measuring + self.frames.len() * if self.passes.is_some() { 2 } else { 1 }
     }
 
     /// Fits the next frame of the current pass; a causal job's descriptor
@@ -288,6 +291,16 @@ impl Run {
         let n = self.frames.len();
         let k = self.next;
         self.next += 1;
+        if k < self.measuring {
+            // As `track_recording`: the glove measured first, then tracked with.
+            let (t, observations) = &self.frames[k];
+            fit_frame(&mut self.tracker, *t, observations, FrameSource::Job)?;
+            if k + 1 == self.measuring {
+                self.tracker = self.tracker.fresh();
+            }
+            return Ok(None);
+        }
+        let k = k - self.measuring;
         let Some(passes) = &mut self.passes else {
             let (t, observations) = &self.frames[k];
             let d = fit_frame(&mut self.tracker, *t, observations, FrameSource::Job)?;
@@ -647,6 +660,11 @@ impl JobRegistry {
             }
         }
         let (results, path) = results()?;
+        let measuring = if input.smoothing == Smoothing::Steadied && input.tracker.learns_glove() {
+            input.frames.len()
+        } else {
+            0
+        };
         let run = Run {
             tracker: input.tracker,
             passes: (input.smoothing == Smoothing::Passes).then(|| Passes {
@@ -662,6 +680,7 @@ impl JobRegistry {
                     )
                 })
                 .transpose()?,
+            measuring,
             frames: input.frames,
             next: 0,
         };

@@ -414,6 +414,11 @@ impl Session {
         lock(&self.tracker).frames()
     }
 
+    /// What the tracker has measured of the glove (image frames only).
+    pub fn glove_measurement(&self) -> Option<glovetrack_core::track::GloveMeasurement> {
+        lock(&self.tracker).glove_measurement()
+    }
+
     /// The hand as the tracker models it now (its proportions may be learned).
     pub fn hand(&self) -> glovetrack_core::HandGeometry {
         lock(&self.tracker).hand().clone()

@@ -4,7 +4,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::model::{Finger, GloveSurface, HandGeometry, Joint, MarkerModel, MarkerPlacement};
+use crate::model::{
+    Finger, GloveSurface, HandGeometry, Joint, MarkerModel, MarkerPlacement, MarkerSizes,
+};
 use crate::sequence::{GloveName, GloveSpec, InputError, parse_json};
 
 /// Colours whose chromaticities lie closer than this cannot be told apart
@@ -85,6 +87,18 @@ pub struct Glove {
     /// The glove's proportions, on which the markers' paint lies.
     #[serde(default)]
     pub surface: GloveSurface,
+    /// Outer radius of a palm disc (its joint-type annulus included), metres.
+    /// Absent: two band widths.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub disc_radius: Option<f64>,
+    /// Length of a fingertip's cap in the finger colour, metres. Absent: one
+    /// band width on a unique glove, two on a simple one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cap_length: Option<f64>,
+    /// Width of the wrist band along the forearm, metres. Absent: two band
+    /// widths.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wrist_band_width: Option<f64>,
     /// What the marker centroids measure. Absent: the surface for image
     /// frames (the detector's centroids), the joints for marker lists.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -130,6 +144,8 @@ pub enum GloveError {
     TooManyColours(usize),
     #[error("glove surface: {0}")]
     Surface(&'static str),
+    #[error("glove: {0} must be between 0.001 and 0.05 m, got {1}")]
+    MarkerSize(&'static str, f64),
 }
 
 /// Most palette colours a glove may have (the classifier's class codes).
@@ -210,6 +226,9 @@ impl Glove {
             markers: Joint::ALL.to_vec(),
             band_width: DEFAULT_BAND_WIDTH,
             surface: GloveSurface::default(),
+            disc_radius: None,
+            cap_length: None,
+            wrist_band_width: None,
             marker_placement: None,
         }
     }
@@ -235,6 +254,9 @@ impl Glove {
             markers,
             band_width: DEFAULT_BAND_WIDTH,
             surface: GloveSurface::default(),
+            disc_radius: None,
+            cap_length: None,
+            wrist_band_width: None,
             marker_placement: None,
         }
     }
@@ -322,9 +344,28 @@ impl Glove {
     /// cap is one band wide with a joint-type band behind it, a simple
     /// glove's runs over both.
     pub fn cap_length(&self) -> f64 {
-        match self.kind {
+        self.cap_length.unwrap_or(match self.kind {
             GloveKind::Unique => self.band_width,
             GloveKind::Simple => 2.0 * self.band_width,
+        })
+    }
+
+    /// Outer radius of a palm disc, metres.
+    pub fn disc_radius(&self) -> f64 {
+        self.disc_radius.unwrap_or(2.0 * self.band_width)
+    }
+
+    /// Width of the wrist band along the forearm, metres.
+    pub fn wrist_band_width(&self) -> f64 {
+        self.wrist_band_width.unwrap_or(2.0 * self.band_width)
+    }
+
+    /// The sizes of this glove's paint that the marker model measures.
+    pub fn marker_sizes(&self) -> MarkerSizes {
+        MarkerSizes {
+            wrist_band_width: self.wrist_band_width(),
+            ring_paint_width: self.ring_paint_width(),
+            cap_length: self.cap_length(),
         }
     }
 
@@ -348,13 +389,19 @@ impl Glove {
         };
         match self.marker_placement.unwrap_or(default) {
             MarkerPlacement::Joints => MarkerModel::on_joints(),
-            MarkerPlacement::Surface => MarkerModel::on_surface(
-                hand,
-                &self.surface,
-                self.band_width,
-                self.ring_paint_width(),
-                self.cap_length(),
-            ),
+            MarkerPlacement::Surface => {
+                MarkerModel::on_surface(hand, &self.surface, &self.marker_sizes())
+            }
+        }
+    }
+
+    /// This glove with its surface and paint sizes as measured
+    /// ([`crate::track::GloveMeasurement`]).
+    pub fn with_measured(&self, surface: &GloveSurface, sizes: &MarkerSizes) -> Glove {
+        Glove {
+            surface: surface.clone(),
+            cap_length: Some(sizes.cap_length),
+            ..self.clone()
         }
     }
 
@@ -372,6 +419,16 @@ impl Glove {
             return Err(GloveError::BandWidth(self.band_width));
         }
         self.surface.validate().map_err(GloveError::Surface)?;
+        let sizes = [
+            ("disc_radius", self.disc_radius),
+            ("cap_length", self.cap_length),
+            ("wrist_band_width", self.wrist_band_width),
+        ];
+        for (name, size) in sizes {
+            if let Some(v) = size.filter(|v| !(0.001..=0.05).contains(v)) {
+                return Err(GloveError::MarkerSize(name, v));
+            }
+        }
         for (i, a) in self.palette.iter().enumerate() {
             let sum = a.rgb.iter().map(|&c| c as u32).sum::<u32>();
             if sum < MIN_COLOUR_SUM {

@@ -12,7 +12,7 @@ mod residuals;
 
 pub use config::{FitConfig, RobustLoss, Stabilisers};
 pub use proportions::{
-    Keyframe, LogProportions, ProportionsFit, ProportionsProblem, fit_proportions,
+    FactorsFit, FactorsProblem, Keyframe, LogProportions, Shaped, fit_factors, proportions_shape,
 };
 
 use nalgebra::{SMatrix, SVector, Vector2};

@@ -77,6 +77,9 @@ pub struct GloveSurface {
     /// How far the back of the palm (where the CMC and MCP discs lie) stands
     /// above the highest palm point.
     pub palm_half_thickness: f64,
+    /// How far a disc's face stands above the back of the palm (a disc sewn
+    /// or printed flat: 0).
+    pub disc_height: f64,
     /// Radius of the forearm, round which the wrist band goes.
     pub forearm_radius: f64,
 }
@@ -88,6 +91,7 @@ impl Default for GloveSurface {
             segment_taper: [1.0, 0.9, 0.82],
             thumb_metacarpal_radius: 0.065,
             palm_half_thickness: 0.06,
+            disc_height: 0.0,
             forearm_radius: 0.095,
         }
     }
@@ -102,6 +106,27 @@ impl GloveSurface {
         } else {
             self.finger_radius[finger.index()] * self.segment_taper[segment.min(2)]
         }
+    }
+
+    /// This surface and `sizes` with `factors` applied: the first added to
+    /// the palm's half thickness (where the discs lie, as a share of hand
+    /// length; it cannot go below 0), the second the log of a factor on
+    /// every tube's radius, the third the log of a factor on the caps'
+    /// length. What one disc height, one scale of the fingers and one of
+    /// the caps cannot say of a glove, the tracker leaves as the file has it.
+    pub fn with_factors(&self, sizes: &MarkerSizes, factors: &GloveFactors) -> (Self, MarkerSizes) {
+        let radius = factors[1].exp();
+        let surface = GloveSurface {
+            finger_radius: self.finger_radius.map(|r| r * radius),
+            thumb_metacarpal_radius: self.thumb_metacarpal_radius * radius,
+            palm_half_thickness: (self.palm_half_thickness + factors[0]).max(0.0),
+            ..self.clone()
+        };
+        let sizes = MarkerSizes {
+            cap_length: sizes.cap_length * factors[2].exp(),
+            ..*sizes
+        };
+        (surface, sizes)
     }
 
     /// Checks that every proportion is a plausible share of hand length.
@@ -120,8 +145,23 @@ impl GloveSurface {
         if !(0.0..=0.3).contains(&self.palm_half_thickness) {
             return Err("palm_half_thickness must be between 0 and 0.3 of hand length");
         }
+        if !(0.0..=0.1).contains(&self.disc_height) {
+            return Err("disc_height must be between 0 and 0.1 of hand length");
+        }
         Ok(())
     }
+}
+
+/// The sizes of a glove's paint that its markers' centroids depend on, metres.
+#[derive(Copy, Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MarkerSizes {
+    /// Width of the wrist band along the forearm (it lies wholly behind the wrist).
+    pub wrist_band_width: f64,
+    /// Width along the bone of a ring's centre colour (what a detector's
+    /// area counts of it, see [`MarkerModel::ring_area`]).
+    pub ring_paint_width: f64,
+    /// Length of a fingertip's cap in the centre colour.
+    pub cap_length: f64,
 }
 
 /// Which points a glove's marker centroids measure.
@@ -183,7 +223,23 @@ pub struct MarkerModel {
     /// counts, metres (0: unknown).
     #[serde(default)]
     ring_paint_width: f64,
+    /// The glove surface and paint sizes a surface model was built from.
+    #[serde(default)]
+    glove: Option<(GloveSurface, MarkerSizes)>,
 }
+
+/// What [`MarkerModel::see_occluders`] found of the rings at one pose.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MarkerViews {
+    band_views: [[f64; 3]; NUM_JOINTS],
+    band_samples_seen: [u8; NUM_JOINTS],
+}
+
+/// How many glove dimensions a tracker learns ([`GloveSurface::with_factors`]).
+pub const NUM_GLOVE_FACTORS: usize = 3;
+
+/// Factors on a glove's dimensions, in [`GloveSurface::with_factors`] order.
+pub type GloveFactors = [f64; NUM_GLOVE_FACTORS];
 
 fn whole_bands() -> [[f64; 3]; NUM_JOINTS] {
     [WHOLE_BAND; NUM_JOINTS]
@@ -208,19 +264,16 @@ impl MarkerModel {
             band_views: whole_bands(),
             band_samples_seen: all_samples_seen(),
             ring_paint_width: 0.0,
+            glove: None,
         }
     }
 
-    /// Markers on the surface of a glove of this shape worn on `hand`:
-    /// bands `band_width` wide, a ring's paint `ring_paint_width` wide along
-    /// the bone (what a detector's area counts of it, see
-    /// [`MarkerModel::ring_area`]), fingertip caps `cap_length` long (metres).
+    /// Markers on the surface of a glove of this shape worn on `hand`, their
+    /// paint of these sizes.
     pub fn on_surface(
         hand: &HandGeometry,
         surface: &GloveSurface,
-        band_width: f64,
-        ring_paint_width: f64,
-        cap_length: f64,
+        sizes: &MarkerSizes,
     ) -> MarkerModel {
         let hl = hand.hand_length();
         let top = hand
@@ -228,11 +281,11 @@ impl MarkerModel {
             .iter()
             .map(|q| q.y)
             .fold(f64::NEG_INFINITY, f64::max)
-            + surface.palm_half_thickness * hl;
+            + (surface.palm_half_thickness + surface.disc_height) * hl;
         let offsets = Joint::ALL.map(|joint| {
             let (Some(finger), Some(segment)) = (joint.finger(), joint.segment()) else {
                 return Offset::Wrist {
-                    along: -band_width,
+                    along: -0.5 * sizes.wrist_band_width,
                     radius: surface.forearm_radius * hl,
                 };
             };
@@ -250,13 +303,14 @@ impl MarkerModel {
                 },
             }
         });
-        let caps = Finger::ALL.map(|f| cap_table(surface.bone_radius(f, 2) * hl, cap_length));
+        let caps = Finger::ALL.map(|f| cap_table(surface.bone_radius(f, 2) * hl, sizes.cap_length));
         MarkerModel {
             offsets,
             caps,
             band_views: whole_bands(),
             band_samples_seen: all_samples_seen(),
-            ring_paint_width,
+            ring_paint_width: sizes.ring_paint_width,
+            glove: Some((surface.clone(), *sizes)),
         }
     }
 
@@ -515,6 +569,26 @@ impl MarkerModel {
     pub fn see_whole(&mut self) {
         self.band_views = whole_bands();
         self.band_samples_seen = all_samples_seen();
+    }
+
+    /// What the last [`MarkerModel::see_occluders`] found.
+    pub fn views(&self) -> MarkerViews {
+        MarkerViews {
+            band_views: self.band_views,
+            band_samples_seen: self.band_samples_seen,
+        }
+    }
+
+    /// Sees the rings as `views` found them (at another pose).
+    pub fn set_views(&mut self, views: &MarkerViews) {
+        self.band_views = views.band_views;
+        self.band_samples_seen = views.band_samples_seen;
+    }
+
+    /// The glove surface and paint sizes this model was built from (none
+    /// for markers on the joints).
+    pub fn glove(&self) -> Option<&(GloveSurface, MarkerSizes)> {
+        self.glove.as_ref()
     }
 
     /// Where the paint of point `j`'s ring that the camera sees lies from

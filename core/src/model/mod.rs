@@ -15,6 +15,9 @@ pub use joints::{
     ANGLE_NAMES, Finger, Handedness, Joint, NUM_ANGLES, NUM_JOINTS, NUM_PARAMS, angle_index,
 };
 pub use kinematics::{Kinematics, SPARSE_COLUMNS, forward_kinematics};
-pub use markers::{GloveSurface, MarkerModel, MarkerPlacement};
+pub use markers::{
+    GloveFactors, GloveSurface, MarkerModel, MarkerPlacement, MarkerSizes, MarkerViews,
+    NUM_GLOVE_FACTORS,
+};
 pub use occlusion::{visible_among, visible_markers_among, visible_points};
 pub use pose::{ANGLES, ORIENTATION, Pose, PoseDelta};

@@ -110,6 +110,8 @@ pub enum RenderError {
 /// (the rest are the glove's [`crate::model::GloveSurface`]).
 const PALM_MARGIN: f64 = 0.05;
 const FOREARM_LENGTH: f64 = 0.9;
+/// Sides of the prism a raised disc is drawn as.
+const DISC_SIDES: usize = 16;
 
 /// What paints a surface point.
 #[derive(Copy, Clone, Debug)]
@@ -516,6 +518,7 @@ fn build_scene(
 ) -> Vec<Primitive> {
     let hl = hand.hand_length();
     let bw = glove.band_width;
+    let cap = glove.cap_length();
     let unique = glove.kind == GloveKind::Unique;
     let mirror = hand.mirror_sign();
     let rot: Matrix3<f64> = *pose.orientation.to_rotation_matrix().matrix();
@@ -551,10 +554,10 @@ fn build_scene(
         let jc = colour(Role::JointType(seg));
         match (seg, unique, jc) {
             (3, true, Some(tc)) => {
-                marks.push(band(-bw, 1.0, fc, Some(joint)));
-                marks.push(band(-2.0 * bw, -bw, tc, None));
+                marks.push(band(-cap, 1.0, fc, Some(joint)));
+                marks.push(band(-cap - bw, -cap, tc, None));
             }
-            (3, _, _) => marks.push(band(-2.0 * bw, 1.0, fc, Some(joint))),
+            (3, _, _) => marks.push(band(-cap, 1.0, fc, Some(joint))),
             (_, true, Some(jc)) => {
                 marks.push(band(-0.5 * bw, 0.5 * bw, fc, Some(joint)));
                 marks.push(band(-1.5 * bw, -0.5 * bw, jc, None));
@@ -627,6 +630,8 @@ fn build_scene(
         plane(n, V3::new(a[0], mid_y, a[1]));
     }
     let back = to_cam_dir(V3::y());
+    let disc_radius = glove.disc_radius();
+    let disc_height = glove.surface.disc_height * hl;
     let mut palm_marks = Vec::new();
     for f in Finger::ALL {
         let joint = f.joints()[0];
@@ -634,7 +639,7 @@ fn build_scene(
             continue;
         };
         let q = palm[f.index()];
-        let centre = to_cam(V3::new(q.x, top, q.z));
+        let centre = to_cam(V3::new(q.x, top + disc_height, q.z));
         let disc = |from, to, colour, centre_of| Mark {
             shape: Marking::Disc {
                 centre,
@@ -645,12 +650,30 @@ fn build_scene(
             colour,
             centre_of,
         };
-        match colour(Role::JointType(0)).filter(|_| unique) {
-            Some(jc) => {
-                palm_marks.push(disc(0.0, bw, fc, Some(joint)));
-                palm_marks.push(disc(bw, 2.0 * bw, jc, None));
+        let marks = match colour(Role::JointType(0)).filter(|_| unique) {
+            Some(jc) => vec![
+                disc(0.0, 0.5 * disc_radius, fc, Some(joint)),
+                disc(0.5 * disc_radius, disc_radius, jc, None),
+            ],
+            None => vec![disc(0.0, disc_radius, fc, Some(joint))],
+        };
+        if disc_height > 0.0 {
+            // A raised disc: a short prism standing on the palm, its sides
+            // the glove's colour.
+            let mut sides = vec![
+                (back, back.dot(&centre)),
+                (-back, -back.dot(&centre) + disc_height + 1e-3),
+            ];
+            let radial = to_cam_dir(V3::x());
+            let tangent = back.cross(&radial);
+            for k in 0..DISC_SIDES {
+                let a = std::f64::consts::TAU * k as f64 / DISC_SIDES as f64;
+                let n = radial * a.cos() + tangent * a.sin();
+                sides.push((n, n.dot(&centre) + disc_radius));
             }
-            None => palm_marks.push(disc(0.0, 2.0 * bw, fc, Some(joint))),
+            prims.push(Primitive::new(Shape::Prism { planes: sides }, marks));
+        } else {
+            palm_marks.extend(marks);
         }
     }
     prims.push(Primitive::new(Shape::Prism { planes }, palm_marks));
@@ -665,7 +688,7 @@ fn build_scene(
             shape: Marking::Band {
                 centre: wrist,
                 dir: x_axis,
-                from: -2.0 * bw,
+                from: -glove.wrist_band_width(),
                 to: 0.0,
                 reach: 2.0 * r,
             },

@@ -15,6 +15,7 @@ pub struct TrackerConfig {
     pub correspondence: CorrespondenceConfig,
     pub status: StatusConfig,
     pub proportions: ProportionsConfig,
+    pub glove: GloveLearningConfig,
     pub depth: DepthSmoothingConfig,
     pub angles: AngleSmoothingConfig,
     pub budget: BudgetConfig,
@@ -199,6 +200,55 @@ impl Default for ProportionsConfig {
             max_keyframe_rms_mm: 2.0,
             max_rms_mm: 0.45,
             max_rms_share: 0.75,
+            max_iterations: 6,
+        }
+    }
+}
+
+/// Learning the glove's dimensions while tracking markers on its surface
+/// (image frames): well-fitted frames of varied shape are kept as
+/// keyframes and the glove's disc height, tube radius and cap length
+/// ([`crate::model::GloveSurface::with_factors`]) refitted over them, so a
+/// glove sewn or printed otherwise than its file says is measured, not
+/// taken for a pose.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GloveLearningConfig {
+    /// Learn the glove's dimensions.
+    pub learn: bool,
+    /// Keyframes before the first fit; each later fit waits for twice as many.
+    pub first_fit_keyframes: usize,
+    /// Keyframes kept at most; the last fit uses this many.
+    pub max_keyframes: usize,
+    /// Used markers a frame needs to become a keyframe.
+    pub min_markers: usize,
+    /// How far (radians, joint angles and orientation together) a frame's
+    /// pose must be from every keyframe to become one.
+    pub min_spread: f64,
+    /// Standard deviation of each factor around the glove file: the palm's
+    /// half thickness (share of hand length), the logs of the tubes' radius
+    /// and of the caps' length.
+    pub prior_sigma: [f64; 3],
+    /// Marker noise the fit assumes at least, pixels.
+    pub min_sigma_px: f64,
+    /// Frames fitted worse than this (marker RMS, millimetres at the hand)
+    /// do not become keyframes.
+    pub max_keyframe_rms_mm: f64,
+    /// Cap on the iterations of one fit.
+    pub max_iterations: u32,
+}
+
+impl Default for GloveLearningConfig {
+    fn default() -> Self {
+        GloveLearningConfig {
+            learn: true,
+            first_fit_keyframes: 8,
+            max_keyframes: 32,
+            min_markers: 12,
+            min_spread: 0.35,
+            prior_sigma: [0.02, 0.2, 0.3],
+            min_sigma_px: 1.0,
+            max_keyframe_rms_mm: 3.0,
             max_iterations: 6,
         }
     }

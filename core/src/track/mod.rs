@@ -10,9 +10,11 @@ mod start;
 
 pub use config::{
     AngleSmoothingConfig, BudgetConfig, CorrespondenceConfig, DepthSmoothingConfig,
-    PredictionConfig, PredictionModel, ProportionsConfig, StatusConfig, TrackerConfig,
+    GloveLearningConfig, PredictionConfig, PredictionModel, ProportionsConfig, StatusConfig,
+    TrackerConfig,
 };
 pub use predict::Motion;
+pub use proportions::GloveMeasurement;
 pub use smooth::{
     PassFrame, Smoothing, SteadyFrame, combine_passes, reversed_time, steady_frame, steady_poses,
     steady_recording, track_recording, track_recording_and_hand, track_smoothed,
@@ -105,6 +107,9 @@ pub struct Tracker {
     /// Keyframes and factors for learning assumed proportions.
     #[serde(default)]
     learning: proportions::ProportionLearning,
+    /// Keyframes and factors for learning the glove's dimensions.
+    #[serde(default)]
+    glove_learning: proportions::GloveLearning,
     /// Counts the changes of the model part ([`Tracker::model_part`]), so a
     /// saver writes it only when it changed.
     #[serde(skip)]
@@ -125,6 +130,8 @@ pub struct TrackerModel<'a> {
     config: Cow<'a, TrackerConfig>,
     marked: [bool; NUM_JOINTS],
     learning: Cow<'a, proportions::ProportionLearning>,
+    #[serde(default)]
+    glove_learning: Cow<'a, proportions::GloveLearning>,
 }
 
 /// What a tracker carries from frame to frame: motion, searches, the
@@ -221,6 +228,7 @@ impl Tracker {
             acquired: None,
             recovery: Default::default(),
             learning: Default::default(),
+            glove_learning: Default::default(),
             model_revision: 0,
             scratch: Scratch::default(),
         }
@@ -235,6 +243,7 @@ impl Tracker {
             config: Cow::Borrowed(&self.config),
             marked: self.marked,
             learning: Cow::Borrowed(&self.learning),
+            glove_learning: Cow::Borrowed(&self.glove_learning),
         }
     }
 
@@ -264,6 +273,7 @@ impl Tracker {
             config: model.config.into_owned(),
             marked: model.marked,
             learning: model.learning.into_owned(),
+            glove_learning: model.glove_learning.into_owned(),
             frames: state.frames,
             motion: state.motion.into_owned(),
             last_good: state.last_good,
@@ -309,11 +319,12 @@ impl Tracker {
     }
 
     /// A tracker with the same camera, hand, glove markers, marker model and
-    /// tuning, and no history.
+    /// tuning, and no history but what it learned of the glove.
     pub fn fresh(&self) -> Tracker {
         Tracker {
             marked: self.marked,
             marker_model: self.marker_model.clone(),
+            glove_learning: self.glove_learning.clone(),
             ..Tracker::new(self.camera.clone(), self.hand.clone(), self.config.clone())
         }
     }
@@ -1154,7 +1165,7 @@ impl Tracker {
                 Some(n) if rms < self.config.status.noise_gate * n => Some(n + rate * (rms - n)),
                 keep => keep,
             };
-            self.learn_proportions(outcome);
+            self.learn(outcome);
         }
         if status == Status::Lost {
             self.motion = None;

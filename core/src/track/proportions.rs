@@ -1,25 +1,85 @@
-//! Learning the hand's proportions while tracking (see [`ProportionsConfig`]).
+//! Learning what the tracker assumed while it tracks: the hand's
+//! proportions (see [`ProportionsConfig`]) and the glove's dimensions (see
+//! [`GloveLearningConfig`]). Both keep well-fitted frames of varied shape as
+//! keyframes and refit their factors over them ([`fit_factors`]).
 
 use serde::{Deserialize, Serialize};
 
-use super::{Outcome, ProportionsConfig, Tracker};
-use crate::fit::{Keyframe, LogProportions, ProportionsProblem, fit_proportions};
-use crate::model::{Finger, HandGeometry, Joint, NUM_PROPORTIONS, Pose, Proportions};
+use super::{GloveLearningConfig, Outcome, ProportionsConfig, Tracker};
+use crate::fit::{FactorsProblem, FitConfig, Keyframe, Shaped, fit_factors, proportions_shape};
+use crate::model::{
+    Finger, GloveFactors, GloveSurface, HandGeometry, Joint, MarkerModel, MarkerSizes,
+    NUM_GLOVE_FACTORS, NUM_PROPORTIONS, Pose, Proportions,
+};
 
 /// Iteration cap of a keyframe's refit.
 const REFIT_ITERATIONS: u32 = 20;
 
-/// What the tracker has learned of the hand so far.
-#[derive(Clone, Debug, Default, Serialize, Deserialize)]
-pub(super) struct ProportionLearning {
-    /// The assumed hand the learned factors apply to (set at the first keyframe).
-    base: Option<HandGeometry>,
+/// What the tracker has learned of one kind of factor so far.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(bound(
+    serialize = "B: Serialize, [f64; N]: Serialize",
+    deserialize = "B: Deserialize<'de>, [f64; N]: Deserialize<'de>"
+))]
+pub(super) struct Learning<B, const N: usize> {
+    /// What the learned factors apply to (set at the first keyframe).
+    base: Option<B>,
     /// Frames of varied shape that fitted well.
     keyframes: Vec<Keyframe>,
-    /// The learned log factors.
-    theta: Option<LogProportions>,
+    /// The learned factors.
+    theta: Option<[f64; N]>,
     /// Keyframes at which the last fit ran.
     fitted_at: usize,
+}
+
+impl<B, const N: usize> Default for Learning<B, N> {
+    fn default() -> Self {
+        Learning {
+            base: None,
+            keyframes: Vec::new(),
+            theta: None,
+            fitted_at: 0,
+        }
+    }
+}
+
+/// The hand's proportions, as log factors on the assumed hand.
+pub(super) type ProportionLearning = Learning<HandGeometry, NUM_PROPORTIONS>;
+
+/// The glove's dimensions, as [`GloveFactors`] on the glove file's.
+pub(super) type GloveLearning = Learning<(GloveSurface, MarkerSizes), NUM_GLOVE_FACTORS>;
+
+/// When keyframes are kept and fits run.
+struct Schedule {
+    first_fit_keyframes: usize,
+    max_keyframes: usize,
+    min_markers: usize,
+    min_spread: f64,
+    max_keyframe_rms_mm: f64,
+}
+
+impl From<&ProportionsConfig> for Schedule {
+    fn from(c: &ProportionsConfig) -> Self {
+        Schedule {
+            first_fit_keyframes: c.first_fit_keyframes,
+            max_keyframes: c.max_keyframes,
+            min_markers: c.min_markers,
+            min_spread: c.min_spread,
+            max_keyframe_rms_mm: c.max_keyframe_rms_mm,
+        }
+    }
+}
+
+impl From<&GloveLearningConfig> for Schedule {
+    fn from(c: &GloveLearningConfig) -> Self {
+        Schedule {
+            first_fit_keyframes: c.first_fit_keyframes,
+            max_keyframes: c.max_keyframes,
+            min_markers: c.min_markers,
+            min_spread: c.min_spread,
+            max_keyframe_rms_mm: c.max_keyframe_rms_mm,
+        }
+    }
 }
 
 /// How different two poses' shapes and orientations are, radians.
@@ -33,57 +93,98 @@ fn spread(a: &Pose, b: &Pose) -> f64 {
     angles.sqrt() + a.orientation.angle_to(&b.orientation)
 }
 
-impl ProportionLearning {
-    /// Whether a fit is due with `config` (the keyframes doubled since the last).
-    fn fit_due(&self, config: &ProportionsConfig) -> bool {
+impl<B, const N: usize> Learning<B, N> {
+    /// Whether a fit is due (the keyframes doubled since the last).
+    fn fit_due(&self, schedule: &Schedule) -> bool {
         let n = self.keyframes.len();
         let next = if self.fitted_at == 0 {
-            config.first_fit_keyframes
+            schedule.first_fit_keyframes
         } else {
-            (2 * self.fitted_at).min(config.max_keyframes)
+            (2 * self.fitted_at).min(schedule.max_keyframes)
         };
         n >= next && n > self.fitted_at
     }
 
     /// Whether every keyframe has been collected and used.
-    fn done(&self, config: &ProportionsConfig) -> bool {
-        self.fitted_at >= config.max_keyframes
+    fn done(&self, schedule: &Schedule) -> bool {
+        self.fitted_at >= schedule.max_keyframes
+    }
+
+    /// Keeps `keyframe` if it is new enough; whether a fit is due now.
+    fn offer(
+        &mut self,
+        schedule: &Schedule,
+        keyframe: Keyframe,
+        base: impl FnOnce() -> B,
+    ) -> Option<bool> {
+        if self
+            .keyframes
+            .iter()
+            .any(|k| spread(&k.pose, &keyframe.pose) < schedule.min_spread)
+        {
+            return None;
+        }
+        self.base.get_or_insert_with(base);
+        self.keyframes.push(keyframe);
+        Some(self.fit_due(schedule))
+    }
+
+    /// Mean millimetres per pixel over the keyframes.
+    fn mm_per_px(&self, tracker: &Tracker) -> f64 {
+        let n = self.keyframes.len().max(1) as f64;
+        self.keyframes
+            .iter()
+            .map(|k| tracker.mm_per_px(&k.pose))
+            .sum::<f64>()
+            / n
     }
 }
 
 impl Tracker {
     /// Keeps a well-tracked frame as a keyframe if its pose is new, and
-    /// refits the proportions when enough new keyframes have come in.
-    pub(super) fn learn_proportions(&mut self, outcome: &Outcome) {
-        let config = &self.config.proportions;
-        if !config.learn
-            || (!config.learn_from_images && !self.marker_model().is_on_joints())
-            || self.hand.proportions == Proportions::Measured
-            || self.learning.done(config)
-            || outcome.targets.count() < config.min_markers
-            || outcome.fit.rms_px * self.mm_per_px(&outcome.fit.pose) > config.max_keyframe_rms_mm
-        {
-            return;
-        }
-        let pose = outcome.fit.pose;
-        if self
-            .learning
-            .keyframes
-            .iter()
-            .any(|k| spread(&k.pose, &pose) < config.min_spread)
-        {
-            return;
-        }
-        if self.learning.base.is_none() {
-            self.learning.base = Some(self.hand.clone());
-        }
-        self.learning.keyframes.push(Keyframe {
+    /// refits what is learned when enough new keyframes have come in.
+    pub(super) fn learn(&mut self, outcome: &Outcome) {
+        let on_surface = !self.marker_model.is_on_joints();
+        let keyframe = Keyframe {
             targets: outcome.targets,
-            pose,
-        });
-        self.model_revision += 1;
-        if self.learning.fit_due(config) {
-            self.refit_proportions();
+            pose: outcome.fit.pose,
+            views: on_surface.then(|| self.marker_model.views()),
+        };
+        let rms_mm = outcome.fit.rms_px * self.mm_per_px(&outcome.fit.pose);
+        let markers = outcome.targets.count();
+        let welcome = |schedule: &Schedule| {
+            markers >= schedule.min_markers && rms_mm <= schedule.max_keyframe_rms_mm
+        };
+
+        let config = &self.config.proportions;
+        let schedule = Schedule::from(config);
+        if config.learn
+            && (config.learn_from_images || !on_surface)
+            && self.hand.proportions != Proportions::Measured
+            && !self.learning.done(&schedule)
+            && welcome(&schedule)
+        {
+            let hand = &self.hand;
+            if let Some(due) = self.learning.offer(&schedule, keyframe, || hand.clone()) {
+                self.model_revision += 1;
+                if due {
+                    self.refit_proportions();
+                }
+            }
+        }
+
+        let config = &self.config.glove;
+        let schedule = Schedule::from(config);
+        if let Some(glove) = self.marker_model.glove().cloned()
+            && config.learn
+            && !self.glove_learning.done(&schedule)
+            && welcome(&schedule)
+            && let Some(due) = self.glove_learning.offer(&schedule, keyframe, || glove)
+        {
+            self.model_revision += 1;
+            if due {
+                self.refit_glove();
+            }
         }
     }
 
@@ -103,19 +204,27 @@ impl Tracker {
         })
     }
 
-    fn refit_proportions(&mut self) {
-        let Some(base) = &self.learning.base else {
-            return;
+    /// The glove factors the marked points measure: the palm's thickness by
+    /// its discs, the tubes' radius by the rings, the caps' length by the caps.
+    fn measurable_glove_factors(&self) -> [bool; NUM_GLOVE_FACTORS] {
+        let marked = |segment: usize| {
+            Finger::ALL
+                .iter()
+                .any(|f| self.is_marked(f.joints()[segment]))
         };
-        let config = &self.config.proportions;
+        [marked(0), marked(1) || marked(2), marked(3)]
+    }
+
+    /// The fit a keyframe's refit uses while factors are learned.
+    fn learning_fit_config(&self, min_sigma_px: f64) -> FitConfig {
         // What keyframes leave unexplained is mostly the model's (what the
         // factors cannot say, where a marker really sits), not sensor noise:
         // weighed as noise, it would set the keyframes' good points aside.
         let mut fit_config = self.scratch.fit_config.clone();
-        fit_config.marker_sigma_px = fit_config.marker_sigma_px.max(config.min_sigma_px);
+        fit_config.marker_sigma_px = fit_config.marker_sigma_px.max(min_sigma_px);
         // Likeness between fingers and the hidden curl are priors on poses
-        // that shapes could satisfy: left in, they would teach the bones
-        // to make fingers alike or curled.
+        // that the factors could satisfy: left in, they would teach the
+        // bones to make fingers alike or curled.
         let stabilisers = &mut fit_config.stabilisers;
         (
             stabilisers.mcp_alike,
@@ -124,13 +233,22 @@ impl Tracker {
         ) = (0.0, 0.0, 0.0);
         // Refits start from the keyframe's last pose, a small change away.
         fit_config.max_iterations = fit_config.max_iterations.min(REFIT_ITERATIONS);
+        fit_config
+    }
+
+    fn refit_proportions(&mut self) {
+        let Some(base) = &self.learning.base else {
+            return;
+        };
+        let config = &self.config.proportions;
+        let fit_config = self.learning_fit_config(config.min_sigma_px);
         let free = self.measurable_proportions();
-        let problem = ProportionsProblem {
-            base,
-            markers: &self.marker_model,
+        let shape = proportions_shape(base, &self.marker_model);
+        let problem = FactorsProblem {
+            shape: &shape,
             camera: &self.camera,
             fit: &fit_config,
-            prior_sigma: config.prior_sigma,
+            prior_sigma: [config.prior_sigma; NUM_PROPORTIONS],
             free: &free,
             max_iterations: config.max_iterations,
         };
@@ -141,15 +259,8 @@ impl Tracker {
         let fit = self
             .scratch
             .fitter
-            .unbudgeted(|fitter| fit_proportions(fitter, &problem, keyframes, &mut theta));
-        let keyframes = self.learning.keyframes.len().max(1) as f64;
-        let mm_per_px = self
-            .learning
-            .keyframes
-            .iter()
-            .map(|k| self.mm_per_px(&k.pose))
-            .sum::<f64>()
-            / keyframes;
+            .unbudgeted(|fitter| fit_factors(fitter, &problem, keyframes, &mut theta));
+        let mm_per_px = self.learning.mm_per_px(self);
         if fit.rms_px * mm_per_px <= config.max_rms_mm
             || fit.rms_px <= config.max_rms_share * fit.rms_before_px
         {
@@ -158,4 +269,74 @@ impl Tracker {
         }
         self.learning.fitted_at = self.learning.keyframes.len();
     }
+
+    fn refit_glove(&mut self) {
+        let Some((surface, sizes)) = &self.glove_learning.base else {
+            return;
+        };
+        let config = &self.config.glove;
+        let fit_config = self.learning_fit_config(config.min_sigma_px);
+        let free = self.measurable_glove_factors();
+        let hand = &self.hand;
+        let shape = |factors: &GloveFactors| {
+            let (surface, sizes) = surface.with_factors(sizes, factors);
+            Shaped {
+                hand: hand.clone(),
+                markers: MarkerModel::on_surface(hand, &surface, &sizes),
+            }
+        };
+        let problem = FactorsProblem {
+            shape: &shape,
+            camera: &self.camera,
+            fit: &fit_config,
+            prior_sigma: config.prior_sigma,
+            free: &free,
+            max_iterations: config.max_iterations,
+        };
+        let mut theta = self
+            .glove_learning
+            .theta
+            .unwrap_or([0.0; NUM_GLOVE_FACTORS]);
+        let keyframes = &mut self.glove_learning.keyframes;
+        self.scratch
+            .fitter
+            .unbudgeted(|fitter| fit_factors(fitter, &problem, keyframes, &mut theta));
+        let views = self.marker_model.views();
+        let mut markers = shape(&theta).markers;
+        markers.set_views(&views);
+        self.marker_model = markers;
+        self.glove_learning.theta = Some(theta);
+        self.glove_learning.fitted_at = self.glove_learning.keyframes.len();
+    }
+
+    /// Whether this tracker learns the glove's dimensions (markers on a
+    /// glove's surface, learning on). A steadied recording is then tracked
+    /// twice: the first time measures the glove, the second uses it.
+    pub fn learns_glove(&self) -> bool {
+        self.config.glove.learn && self.marker_model.glove().is_some()
+    }
+
+    /// What the tracker has measured of the glove: `None` until a fit has
+    /// run (and for markers on the joints).
+    pub fn glove_measurement(&self) -> Option<GloveMeasurement> {
+        let (surface, sizes) = self.marker_model.glove()?.clone();
+        Some(GloveMeasurement {
+            surface,
+            sizes,
+            factors: self.glove_learning.theta?,
+            keyframes: self.glove_learning.keyframes.len(),
+        })
+    }
+}
+
+/// The glove's dimensions as tracking measured them.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GloveMeasurement {
+    pub surface: GloveSurface,
+    pub sizes: MarkerSizes,
+    /// The factors on the glove file's dimensions
+    /// ([`GloveSurface::with_factors`]).
+    pub factors: GloveFactors,
+    /// The keyframes they were measured from.
+    pub keyframes: usize,
 }

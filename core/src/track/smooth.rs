@@ -75,6 +75,13 @@ pub fn track_recording_and_hand(
         Smoothing::Passes => track_passes(setup, frames),
         Smoothing::Causal | Smoothing::Steadied => {
             let mut tracker = setup.fresh();
+            if smoothing == Smoothing::Steadied && setup.learns_glove() {
+                // A recording measures the glove first, then is tracked with it.
+                for (t, o) in frames {
+                    tracker.track(*t, o);
+                }
+                tracker = tracker.fresh();
+            }
             let d = frames.iter().map(|(t, o)| tracker.track(*t, o)).collect();
             (d, tracker)
         }

@@ -20,6 +20,7 @@ pub fn router(config: &ServerConfig) -> OpenApiRouter<AppState> {
         .routes(routes!(sessions::create_session))
         .routes(routes!(sessions::get_session, sessions::delete_session))
         .routes(routes!(sessions::stream_session))
+        .routes(routes!(sessions::get_session_glove))
         .routes(routes!(jobs::get_job, jobs::delete_job))
         .routes(routes!(jobs::get_job_descriptors))
         .layer(DefaultBodyLimit::max(config.json_body_limit));

@@ -5,6 +5,7 @@ use axum::extract::ws::rejection::WebSocketUpgradeRejection;
 use axum::extract::{Path, Query, State, WebSocketUpgrade};
 use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{IntoResponse, Response};
+use glovetrack_core::detect::Glove;
 use glovetrack_core::layout::Layout;
 use glovetrack_core::model::Proportions;
 use glovetrack_core::{Descriptor, HandGeometry};
@@ -129,6 +130,63 @@ pub async fn get_session(
         last_descriptor: s.last_descriptor(),
         hand: HandView::of(&s.hand()),
         resumed: s.resumed.clone(),
+    }))
+}
+
+/// The glove a session tracks with, its dimensions as its image frames
+/// measured them: a glove file for `calibrate`d use elsewhere.
+#[derive(Serialize, ToSchema)]
+pub struct GloveView {
+    /// The glove definition (as in a sequence's `glove`), its `surface`
+    /// and `cap_length` as measured once `measured` is set.
+    #[schema(value_type = Object)]
+    pub glove: Glove,
+    /// What the frames measured; `null` until enough well-fitted image
+    /// frames of varied pose have come in.
+    pub measured: Option<GloveMeasuredView>,
+}
+
+/// The factors tracking found on the glove file's dimensions.
+#[derive(Serialize, ToSchema)]
+pub struct GloveMeasuredView {
+    /// Well-fitted frames of varied pose they were measured from.
+    pub keyframes: usize,
+    /// Added to the palm's half thickness (where the discs lie), share of hand length.
+    pub palm_half_thickness_change: f64,
+    /// Factor on every tube's radius.
+    pub tube_radius_factor: f64,
+    /// Factor on the fingertip caps' length.
+    pub cap_length_factor: f64,
+}
+
+/// Show the session's glove with its dimensions as measured.
+#[utoipa::path(get, path = "/v1/sessions/{id}/glove", tag = "sessions",
+    params(("id" = String, Path, description = "Session id")),
+    responses(
+        (status = 200, description = "The glove", body = GloveView),
+        (status = 404, description = "No such session", body = Problem, content_type = "application/problem+json")))]
+pub async fn get_session_glove(
+    State(app): State<AppState>,
+    client: Client,
+    Path(id): Path<String>,
+) -> Result<Json<GloveView>, ApiError> {
+    let s = app.find_session(&id, &client).await?;
+    let glove =
+        Glove::from_spec(&s.settings.glove).map_err(|e| ApiError::Internal(e.to_string()))?;
+    Ok(Json(match s.glove_measurement() {
+        Some(m) => GloveView {
+            glove: glove.with_measured(&m.surface, &m.sizes),
+            measured: Some(GloveMeasuredView {
+                keyframes: m.keyframes,
+                palm_half_thickness_change: m.factors[0],
+                tube_radius_factor: m.factors[1].exp(),
+                cap_length_factor: m.factors[2].exp(),
+            }),
+        },
+        None => GloveView {
+            glove,
+            measured: None,
+        },
     }))
 }
 
