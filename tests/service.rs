@@ -2611,3 +2611,107 @@ async fn behind_a_trusted_proxy_each_forwarded_address_has_its_own_share() {
     assert_eq!(create(&direct, "198.51.100.8").await, 429);
     direct.shutdown().await;
 }
+
+#[tokio::test]
+async fn a_session_measures_its_glove_from_image_frames_and_shows_it_as_a_glove_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = |name: &str| dir.path().join(name);
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_glovetrack"))
+        .args(["synth", "--frames", "120", "--seed", "1104", "--images"])
+        .arg(path("frames"))
+        .arg("-o")
+        .arg(path("recording.json"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{out:?}");
+    let recording: Value =
+        serde_json::from_str(&std::fs::read_to_string(path("recording.json")).unwrap()).unwrap();
+    let app = spawn_app().await;
+    let settings = json!({"camera": recording["camera"], "hand": recording["hand"]});
+    let r = app
+        .http
+        .post(app.url("/v1/sessions"))
+        .json(&settings)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 201);
+    let id = r.json::<Value>().await.unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let glove_url = app.url(&format!("/v1/sessions/{id}/glove"));
+    let view: Value = app
+        .http
+        .get(&glove_url)
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(
+        view["measured"],
+        Value::Null,
+        "nothing measured before any frame"
+    );
+    assert_eq!(view["glove"]["name"], "unique");
+    for frame in recording["frames"].as_array().unwrap() {
+        let png = std::fs::read(
+            path("frames").join(
+                std::path::Path::new(frame["image"].as_str().unwrap())
+                    .file_name()
+                    .unwrap(),
+            ),
+        )
+        .unwrap();
+        let r = app
+            .http
+            .post(app.url(&format!("/v1/sessions/{id}/frames?t={}", frame["t"])))
+            .header("content-type", "image/png")
+            .body(png)
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), 200);
+    }
+    let view: Value = app
+        .http
+        .get(&glove_url)
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let measured = &view["measured"];
+    assert!(measured["keyframes"].as_u64().unwrap() >= 8, "{view}");
+    // The glove drawn is the file's: what is measured stays near it.
+    let change = measured["palm_half_thickness_change"].as_f64().unwrap();
+    let radius = measured["tube_radius_factor"].as_f64().unwrap();
+    assert!(
+        change.abs() < 0.015 && (0.85..1.15).contains(&radius),
+        "{measured}"
+    );
+    // The glove shown is a glove definition a new session takes.
+    let again = json!({"camera": recording["camera"], "glove": view["glove"]});
+    let r = app
+        .http
+        .post(app.url("/v1/sessions"))
+        .json(&again)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 201, "{}", r.text().await.unwrap());
+    assert_problem(
+        app.http
+            .get(app.url("/v1/sessions/nosuch/glove"))
+            .send()
+            .await
+            .unwrap(),
+        404,
+        "nosuch",
+    )
+    .await;
+    app.shutdown().await;
+}

@@ -236,6 +236,10 @@ pub struct GloveLearningConfig {
     pub max_keyframe_rms_mm: f64,
     /// Cap on the iterations of one fit.
     pub max_iterations: u32,
+    /// Smallest change of each factor that is used; a smaller one leaves
+    /// the glove file's value. On renders of a glove exactly as its file
+    /// says, the factors came out within about half of these.
+    pub min_change: [f64; 3],
 }
 
 impl Default for GloveLearningConfig {
@@ -250,6 +254,7 @@ impl Default for GloveLearningConfig {
             min_sigma_px: 1.0,
             max_keyframe_rms_mm: 3.0,
             max_iterations: 6,
+            min_change: [0.01, 0.1, 0.1],
         }
     }
 }

@@ -28,6 +28,9 @@ pub(super) struct Learning<B, const N: usize> {
     keyframes: Vec<Keyframe>,
     /// The learned factors.
     theta: Option<[f64; N]>,
+    /// The factors in use, where they differ from `theta`.
+    #[serde(default)]
+    applied: Option<[f64; N]>,
     /// Keyframes at which the last fit ran.
     fitted_at: usize,
 }
@@ -38,6 +41,7 @@ impl<B, const N: usize> Default for Learning<B, N> {
             base: None,
             keyframes: Vec::new(),
             theta: None,
+            applied: None,
             fitted_at: 0,
         }
     }
@@ -301,11 +305,22 @@ impl Tracker {
         self.scratch
             .fitter
             .unbudgeted(|fitter| fit_factors(fitter, &problem, keyframes, &mut theta));
+        // The glove file stands unless the frames clearly say otherwise:
+        // the marker model's own errors move the factors a little on a
+        // glove exactly as its file says.
+        let applied: GloveFactors = std::array::from_fn(|i| {
+            if theta[i].abs() >= config.min_change[i] {
+                theta[i]
+            } else {
+                0.0
+            }
+        });
         let views = self.marker_model.views();
-        let mut markers = shape(&theta).markers;
+        let mut markers = shape(&applied).markers;
         markers.set_views(&views);
         self.marker_model = markers;
         self.glove_learning.theta = Some(theta);
+        self.glove_learning.applied = Some(applied);
         self.glove_learning.fitted_at = self.glove_learning.keyframes.len();
     }
 
@@ -323,7 +338,7 @@ impl Tracker {
         Some(GloveMeasurement {
             surface,
             sizes,
-            factors: self.glove_learning.theta?,
+            factors: self.glove_learning.applied.or(self.glove_learning.theta)?,
             keyframes: self.glove_learning.keyframes.len(),
         })
     }
