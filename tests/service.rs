@@ -59,14 +59,20 @@ impl TestApp {
     }
 
     async fn create_session(&self) -> String {
+        self.create_session_with(&json!({"camera": Camera::vga()}))
+            .await
+    }
+
+    /// Creates a session with these settings, which must be accepted; its id.
+    async fn create_session_with(&self, settings: &Value) -> String {
         let r = self
             .http
             .post(self.url("/v1/sessions"))
-            .json(&json!({"camera": Camera::vga()}))
+            .json(settings)
             .send()
             .await
             .unwrap();
-        assert_eq!(r.status(), 201);
+        assert_eq!(r.status(), 201, "{settings}");
         r.json::<Value>().await.unwrap()["id"]
             .as_str()
             .unwrap()
@@ -2628,28 +2634,14 @@ async fn a_session_measures_its_glove_from_image_frames_and_shows_it_as_a_glove_
         serde_json::from_str(&std::fs::read_to_string(path("recording.json")).unwrap()).unwrap();
     let app = spawn_app().await;
     let settings = json!({"camera": recording["camera"], "hand": recording["hand"]});
-    let r = app
-        .http
-        .post(app.url("/v1/sessions"))
-        .json(&settings)
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 201);
-    let id = r.json::<Value>().await.unwrap()["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let id = app.create_session_with(&settings).await;
     let glove_url = app.url(&format!("/v1/sessions/{id}/glove"));
-    let view: Value = app
-        .http
-        .get(&glove_url)
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let glove_view = || async {
+        let r = app.http.get(&glove_url).send().await.unwrap();
+        assert_eq!(r.status(), 200);
+        r.json::<Value>().await.unwrap()
+    };
+    let view = glove_view().await;
     assert_eq!(
         view["measured"],
         Value::Null,
@@ -2675,15 +2667,7 @@ async fn a_session_measures_its_glove_from_image_frames_and_shows_it_as_a_glove_
             .unwrap();
         assert_eq!(r.status(), 200);
     }
-    let view: Value = app
-        .http
-        .get(&glove_url)
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let view = glove_view().await;
     let measured = &view["measured"];
     assert!(measured["keyframes"].as_u64().unwrap() >= 8, "{view}");
     // The glove drawn is the file's: what is measured stays near it.
@@ -2695,14 +2679,7 @@ async fn a_session_measures_its_glove_from_image_frames_and_shows_it_as_a_glove_
     );
     // The glove shown is a glove definition a new session takes.
     let again = json!({"camera": recording["camera"], "glove": view["glove"]});
-    let r = app
-        .http
-        .post(app.url("/v1/sessions"))
-        .json(&again)
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 201, "{}", r.text().await.unwrap());
+    app.create_session_with(&again).await;
     assert_problem(
         app.http
             .get(app.url("/v1/sessions/nosuch/glove"))

@@ -4,6 +4,7 @@
 
 use std::path::PathBuf;
 
+use glovetrack_core::TrackerConfig;
 use glovetrack_core::detect::Glove;
 use glovetrack_core::detect::calibrate::{CalibrationConfig, calibrate_palette};
 use glovetrack_core::sequence::GloveSpec;
@@ -25,6 +26,10 @@ pub struct CalibrateArgs {
     /// radius, cap length) measured from it.
     #[arg(long)]
     pub recording: Option<PathBuf>,
+    /// Tracker tuning for the recording as JSON (its `glove` part says how
+    /// the glove is measured).
+    #[arg(long, requires = "recording")]
+    pub config: Option<PathBuf>,
     /// Where to write the calibrated glove JSON.
     #[arg(short = 'o', long)]
     pub output: PathBuf,
@@ -36,7 +41,8 @@ pub fn run(args: CalibrateArgs) -> Result<(), CliError> {
         glove = calibrate_colours(&glove, &args.frames)?;
     }
     if let Some(recording) = &args.recording {
-        glove = measure(&glove, recording)?;
+        let config = crate::io::read_tracker_config(args.config.as_deref())?;
+        glove = measure(&glove, recording, config)?;
     }
     let text = serde_json::to_string_pretty(&glove).map_err(|e| CliError::Other(e.to_string()))?;
     std::fs::write(&args.output, text + "\n")
@@ -68,7 +74,11 @@ fn calibrate_colours(glove: &Glove, paths: &[PathBuf]) -> Result<Glove, CliError
 }
 
 /// Tracks `recording` wearing `glove` and returns the glove as measured.
-fn measure(glove: &Glove, recording: &std::path::Path) -> Result<Glove, CliError> {
+fn measure(
+    glove: &Glove,
+    recording: &std::path::Path,
+    config: TrackerConfig,
+) -> Result<Glove, CliError> {
     let (mut seq, hand) = crate::io::read_sequence(recording)?;
     if seq.frames.iter().all(|f| f.markers.is_some()) {
         return Err(CliError::Input(format!(
@@ -79,7 +89,7 @@ fn measure(glove: &Glove, recording: &std::path::Path) -> Result<Glove, CliError
     let spec = serde_json::to_value(glove).map_err(|e| CliError::Other(e.to_string()))?;
     seq.glove = GloveSpec::Inline(spec);
     let frames = crate::io::frame_sources(&seq, recording)?;
-    let mut tracker = frames.tracker(&seq, hand, Default::default());
+    let mut tracker = frames.tracker(&seq, hand, config);
     for (i, frame) in seq.frames.iter().enumerate() {
         tracker.track(frame.t, &frames.observations(i, frame)?);
     }

@@ -1,11 +1,11 @@
 //! Learning what the tracker assumed while it tracks: the hand's
-//! proportions (see [`ProportionsConfig`]) and the glove's dimensions (see
-//! [`GloveLearningConfig`]). Both keep well-fitted frames of varied shape as
+//! proportions (see [`super::ProportionsConfig`]) and the glove's dimensions (see
+//! [`super::GloveLearningConfig`]). Both keep well-fitted frames of varied shape as
 //! keyframes and refit their factors over them ([`fit_factors`]).
 
 use serde::{Deserialize, Serialize};
 
-use super::{GloveLearningConfig, Outcome, ProportionsConfig, Tracker};
+use super::{Outcome, Tracker};
 use crate::fit::{FactorsProblem, FitConfig, Keyframe, Shaped, fit_factors, proportions_shape};
 use crate::model::{
     Finger, GloveFactors, GloveSurface, HandGeometry, Joint, MarkerModel, MarkerSizes,
@@ -62,28 +62,18 @@ struct Schedule {
     max_keyframe_rms_mm: f64,
 }
 
-impl From<&ProportionsConfig> for Schedule {
-    fn from(c: &ProportionsConfig) -> Self {
+/// The schedule of a learning configuration: both carry these fields
+/// under the same names.
+macro_rules! schedule_of {
+    ($config:expr) => {
         Schedule {
-            first_fit_keyframes: c.first_fit_keyframes,
-            max_keyframes: c.max_keyframes,
-            min_markers: c.min_markers,
-            min_spread: c.min_spread,
-            max_keyframe_rms_mm: c.max_keyframe_rms_mm,
+            first_fit_keyframes: $config.first_fit_keyframes,
+            max_keyframes: $config.max_keyframes,
+            min_markers: $config.min_markers,
+            min_spread: $config.min_spread,
+            max_keyframe_rms_mm: $config.max_keyframe_rms_mm,
         }
-    }
-}
-
-impl From<&GloveLearningConfig> for Schedule {
-    fn from(c: &GloveLearningConfig) -> Self {
-        Schedule {
-            first_fit_keyframes: c.first_fit_keyframes,
-            max_keyframes: c.max_keyframes,
-            min_markers: c.min_markers,
-            min_spread: c.min_spread,
-            max_keyframe_rms_mm: c.max_keyframe_rms_mm,
-        }
-    }
+    };
 }
 
 /// How different two poses' shapes and orientations are, radians.
@@ -161,7 +151,7 @@ impl Tracker {
         };
 
         let config = &self.config.proportions;
-        let schedule = Schedule::from(config);
+        let schedule = schedule_of!(config);
         if config.learn
             && (config.learn_from_images || !on_surface)
             && self.hand.proportions != Proportions::Measured
@@ -178,7 +168,7 @@ impl Tracker {
         }
 
         let config = &self.config.glove;
-        let schedule = Schedule::from(config);
+        let schedule = schedule_of!(config);
         if let Some(glove) = self.marker_model.glove().cloned()
             && config.learn
             && !self.glove_learning.done(&schedule)
