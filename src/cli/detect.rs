@@ -48,6 +48,11 @@ pub struct DetectArgs {
     /// camera's lens and demosaicing.
     #[arg(long, default_value_t = 0.5)]
     pub blur: f64,
+    /// Render settings for --bench as JSON (any subset: `light`, `ambient`,
+    /// `specular`, `gain`, `colour_cast`, `sleeve`, ...), over each frame's
+    /// own noise, blur and gain.
+    #[arg(long, requires = "bench")]
+    pub render_config: Option<PathBuf>,
     /// Timing repetitions over all frames for --bench (the fastest counts).
     #[arg(long, default_value_t = 5)]
     pub repeat: usize,
@@ -204,11 +209,20 @@ fn bench(args: &DetectArgs, glove: &Glove, config: &DetectorConfig) -> Result<()
     let camera = Camera::vga();
     let hand = HandGeometry::default();
     let mut renderer = Renderer::default();
+    let overrides = match &args.render_config {
+        None => serde_json::Map::new(),
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| CliError::Other(format!("{}: {e}", path.display())))?;
+            serde_json::from_str(&text)
+                .map_err(|e| CliError::Input(format!("{}: {e}", path.display())))?
+        }
+    };
     let mut rendered = Vec::with_capacity(args.frames);
     eprintln!("rendering {} frames...", args.frames);
     let render_start = Instant::now();
     for i in 0..args.frames {
-        let scene = random_scene(
+        let mut scene = random_scene(
             &hand,
             &camera,
             args.seed,
@@ -216,6 +230,20 @@ fn bench(args: &DetectArgs, glove: &Glove, config: &DetectorConfig) -> Result<()
             args.noise / 255.0,
             args.blur,
         );
+        if !overrides.is_empty() {
+            let mut config =
+                serde_json::to_value(&scene.config).map_err(|e| CliError::Other(e.to_string()))?;
+            if let Some(fields) = config.as_object_mut() {
+                fields.extend(overrides.clone());
+            }
+            scene.config = serde_json::from_value(config).map_err(|e| {
+                let path = args
+                    .render_config
+                    .as_deref()
+                    .unwrap_or(std::path::Path::new(""));
+                CliError::Input(format!("{}: {e}", path.display()))
+            })?;
+        }
         let frame = scene
             .render(&mut renderer, &camera, &hand, glove)
             .map_err(|e| CliError::Input(e.to_string()))?;

@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::Candidate;
+use crate::model::Joint;
 use crate::render::MarkerTruth;
 
 /// Counts over one or more frames.
@@ -18,6 +19,44 @@ pub struct DetectionScore {
     pub candidates: usize,
     /// Candidates whose label does not match a visible marker where they lie.
     pub wrong: usize,
+    /// Visible and found markers by kind.
+    #[serde(default)]
+    pub by_kind: KindCounts,
+}
+
+/// Visible and found markers of each kind.
+#[derive(Copy, Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct KindCounts {
+    /// The discs on the back of the palm (MCPs, the thumb's CMC).
+    pub disc: [usize; 2],
+    /// The rings round the finger joints.
+    pub ring: [usize; 2],
+    /// The fingertip caps.
+    pub cap: [usize; 2],
+    pub wrist: [usize; 2],
+}
+
+impl KindCounts {
+    fn of(&mut self, joint: Joint) -> &mut [usize; 2] {
+        match joint.segment() {
+            None => &mut self.wrist,
+            Some(0) => &mut self.disc,
+            Some(3) => &mut self.cap,
+            Some(_) => &mut self.ring,
+        }
+    }
+
+    fn add(&mut self, other: &KindCounts) {
+        for (a, b) in [
+            (&mut self.disc, other.disc),
+            (&mut self.ring, other.ring),
+            (&mut self.cap, other.cap),
+            (&mut self.wrist, other.wrist),
+        ] {
+            a[0] += b[0];
+            a[1] += b[1];
+        }
+    }
 }
 
 impl DetectionScore {
@@ -38,6 +77,7 @@ impl DetectionScore {
         self.found += other.found;
         self.candidates += other.candidates;
         self.wrong += other.wrong;
+        self.by_kind.add(&other.by_kind);
     }
 }
 
@@ -66,10 +106,15 @@ pub fn score_frame(
     min_area: u32,
 ) -> DetectionScore {
     let visible: Vec<&MarkerTruth> = truth.iter().filter(|t| t.area >= min_area).collect();
-    let found = visible
-        .iter()
-        .filter(|t| candidates.iter().any(|c| matches(c, t)))
-        .count();
+    let mut by_kind = KindCounts::default();
+    let mut found = 0;
+    for t in &visible {
+        let seen = candidates.iter().any(|c| matches(c, t));
+        let kind = by_kind.of(t.joint);
+        kind[0] += 1;
+        kind[1] += usize::from(seen);
+        found += usize::from(seen);
+    }
     let wrong = candidates
         .iter()
         .filter(|c| !truth.iter().any(|t| matches(c, t)))
@@ -80,5 +125,6 @@ pub fn score_frame(
         found,
         candidates: candidates.len(),
         wrong,
+        by_kind,
     }
 }

@@ -46,6 +46,9 @@ pub struct RenderConfig {
     pub ambient: f64,
     /// Strength of the white highlight.
     pub specular: f64,
+    /// Share of the wrist band a sleeve over the forearm covers, from the
+    /// elbow's side (0: no sleeve, 1: the whole band).
+    pub sleeve: f64,
 }
 
 impl Default for RenderConfig {
@@ -60,6 +63,7 @@ impl Default for RenderConfig {
             light: [-0.3, -0.6, -1.0],
             ambient: 0.45,
             specular: 0.06,
+            sleeve: 0.0,
         }
     }
 }
@@ -110,6 +114,9 @@ pub enum RenderError {
 /// (the rest are the glove's [`crate::model::GloveSurface`]).
 const PALM_MARGIN: f64 = 0.05;
 const FOREARM_LENGTH: f64 = 0.9;
+/// A sleeve's cloth (dark grey, achromatic) and its radius over the forearm's.
+const SLEEVE_RGB: [f64; 3] = [70.0, 70.0, 78.0];
+const SLEEVE_RADIUS: f64 = 1.15;
 /// Sides of the prism a raised disc is drawn as.
 const DISC_SIDES: usize = 16;
 
@@ -310,9 +317,10 @@ impl Renderer {
                 .iter()
                 .any(|c| !(*c >= 0.0 && c.is_finite()))
             || !(config.noise_sigma >= 0.0 && config.blur_sigma >= 0.0 && config.blur_sigma <= 20.0)
+            || !(0.0..=1.0).contains(&config.sleeve)
         {
             return Err(RenderError::Config(
-                "gain, colour_cast, noise_sigma or blur_sigma out of range",
+                "gain, colour_cast, noise_sigma, blur_sigma or sleeve out of range",
             ));
         }
         let joints = forward_kinematics(hand, pose);
@@ -322,11 +330,13 @@ impl Renderer {
         let (w, h) = (camera.width as usize, camera.height as usize);
         let n = w * h;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let albedo: Vec<[f64; 3]> = glove
+        let mut albedo: Vec<[f64; 3]> = glove
             .palette
             .iter()
             .map(|c| c.rgb.map(|v| v as f64 / 255.0))
             .collect();
+        // The sleeve's cloth, after the palette.
+        albedo.push(SLEEVE_RGB.map(|v| v / 255.0));
         let glove_albedo = glove.glove_rgb.map(|v| v as f64 / 255.0);
 
         self.radiance.clear();
@@ -334,6 +344,9 @@ impl Renderer {
         paint_background(&mut self.radiance, w, h, &albedo, config, &mut rng);
 
         let mut prims = build_scene(hand, pose, glove, &joints);
+        if config.sleeve > 0.0 {
+            prims.push(sleeve(hand, pose, glove, &joints, config.sleeve));
+        }
         // Painter's order: far primitives first; the depth test settles ties.
         prims.sort_by(|a, b| (b.lo.z + b.hi.z).total_cmp(&(a.lo.z + a.hi.z)));
         self.depth.clear();
@@ -705,6 +718,44 @@ fn build_scene(
         marks,
     ));
     prims
+}
+
+/// A sleeve over the forearm covering share `cover` of the wrist band.
+fn sleeve(
+    hand: &HandGeometry,
+    pose: &Pose,
+    glove: &Glove,
+    joints: &[V3; NUM_JOINTS],
+    cover: f64,
+) -> Primitive {
+    let hl = hand.hand_length();
+    let rot: Matrix3<f64> = *pose.orientation.to_rotation_matrix().matrix();
+    let x_axis = rot * V3::x();
+    let wrist = joints[0];
+    let forearm = glove.surface.forearm_radius * hl;
+    let r = SLEEVE_RADIUS * forearm;
+    let end = wrist - x_axis * ((1.0 - cover) * glove.wrist_band_width());
+    // The sleeve's round end meets the forearm's surface at `end`.
+    let a = end - x_axis * (r * r - forearm * forearm).sqrt();
+    let cloth = Mark {
+        shape: Marking::Band {
+            centre: end,
+            dir: x_axis,
+            from: f64::NEG_INFINITY,
+            to: f64::INFINITY,
+            reach: f64::INFINITY,
+        },
+        colour: glove.palette.len(),
+        centre_of: None,
+    };
+    Primitive::new(
+        Shape::Capsule {
+            a,
+            b: wrist - x_axis * FOREARM_LENGTH * hl,
+            r,
+        },
+        vec![cloth],
+    )
 }
 
 /// Counter-clockwise convex hull (Andrew's monotone chain).

@@ -375,3 +375,35 @@ fn white_things_near_the_hand_are_not_taken_for_a_second_wrist() {
         "{wrong_wrists} wrong wrists in {frames} frames"
     );
 }
+
+#[test]
+fn a_sleeve_hides_the_share_of_the_wrist_band_it_covers() {
+    let camera = Camera::vga();
+    let hand = HandGeometry::default();
+    let rot = nalgebra::Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[
+        -V3::y(),
+        -V3::z(),
+        V3::x(),
+    ]));
+    let pose = Pose::new(
+        V3::new(0.0, 0.0, 0.5),
+        UnitQuaternion::from_rotation_matrix(&rot),
+        [0.0; 20],
+    );
+    let wrist_area = |sleeve: f64| {
+        let config = RenderConfig {
+            clutter: 0,
+            sleeve,
+            ..RenderConfig::default()
+        };
+        let out = Renderer::default()
+            .render(&camera, &hand, &pose, &Glove::unique(), &config, 0)
+            .unwrap();
+        out.marker(Joint::Wrist).map_or(0, |m| m.area) as f64
+    };
+    let whole = wrist_area(0.0);
+    assert!(whole > 100.0, "{whole}");
+    let half = wrist_area(0.5) / whole;
+    assert!((0.3..0.7).contains(&half), "{half}");
+    assert_eq!(wrist_area(1.0), 0.0);
+}
