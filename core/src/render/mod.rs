@@ -335,13 +335,13 @@ impl Renderer {
             .iter()
             .map(|c| c.rgb.map(|v| v as f64 / 255.0))
             .collect();
-        // The sleeve's cloth, after the palette.
-        albedo.push(SLEEVE_RGB.map(|v| v / 255.0));
         let glove_albedo = glove.glove_rgb.map(|v| v as f64 / 255.0);
 
         self.radiance.clear();
         self.radiance.resize(n, [0.0; 3]);
         paint_background(&mut self.radiance, w, h, &albedo, config, &mut rng);
+        // The sleeve's cloth, after the palette (the background draws on the palette only).
+        albedo.push(SLEEVE_RGB.map(|v| v / 255.0));
 
         let mut prims = build_scene(hand, pose, glove, &joints);
         if config.sleeve > 0.0 {
