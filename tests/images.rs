@@ -190,6 +190,9 @@ fn calibrate_glove_measures_discs_standing_proud_of_the_palm_from_a_recording() 
         (0.01..0.03).contains(&change),
         "the discs measured {change} above the file's"
     );
+    // Whole rings show about the area their paint gives (1.02× on these renders).
+    let areas = measured.ring_area_scale.unwrap();
+    assert!((0.85..1.2).contains(&areas), "ring area scale {areas}");
 
     // Marker lists measure nothing of a glove: a one-line error.
     let out = glovetrack(&["synth", "--frames", "5", "-o", &path("markers.json")]);

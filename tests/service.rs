@@ -2677,6 +2677,9 @@ async fn a_session_measures_its_glove_from_image_frames_and_shows_it_as_a_glove_
         change.abs() < 0.015 && (0.85..1.15).contains(&radius),
         "{measured}"
     );
+    // Measured from the live fits' depths; shown, not used.
+    let areas = measured["ring_area_scale"].as_f64().unwrap();
+    assert!((0.5..2.0).contains(&areas), "{measured}");
     // The glove shown is a glove definition a new session takes.
     let again = json!({"camera": recording["camera"], "glove": view["glove"]});
     app.create_session_with(&again).await;

@@ -102,9 +102,12 @@ fn measure(
         ))
     })?;
     let [thickness, radius, cap] = measured.factors;
+    let areas = measured
+        .ring_area_scale
+        .map_or("not measured".to_string(), |s| format!("{s:.3}"));
     eprintln!(
         "measured from {} keyframes: palm half thickness {:+.4} of hand length, \
-         tube radii x{:.3}, caps x{:.3}",
+         tube radii x{:.3}, caps x{:.3}, ring area scale {areas}",
         measured.keyframes,
         thickness,
         radius.exp(),

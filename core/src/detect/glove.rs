@@ -99,6 +99,10 @@ pub struct Glove {
     /// widths.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub wrist_band_width: Option<f64>,
+    /// A whole ring's detected area over what its paint width and radius
+    /// give, as measured (`calibrate-glove --recording`). Absent: 1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ring_area_scale: Option<f64>,
     /// What the marker centroids measure. Absent: the surface for image
     /// frames (the detector's centroids), the joints for marker lists.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -146,6 +150,8 @@ pub enum GloveError {
     Surface(&'static str),
     #[error("glove: {0} must be between 0.001 and 0.05 m, got {1}")]
     MarkerSize(&'static str, f64),
+    #[error("glove: ring_area_scale must be between 0.2 and 5, got {0}")]
+    RingAreaScale(f64),
 }
 
 /// Most palette colours a glove may have (the classifier's class codes).
@@ -229,6 +235,7 @@ impl Glove {
             disc_radius: None,
             cap_length: None,
             wrist_band_width: None,
+            ring_area_scale: None,
             marker_placement: None,
         }
     }
@@ -257,6 +264,7 @@ impl Glove {
             disc_radius: None,
             cap_length: None,
             wrist_band_width: None,
+            ring_area_scale: None,
             marker_placement: None,
         }
     }
@@ -366,6 +374,7 @@ impl Glove {
             wrist_band_width: self.wrist_band_width(),
             ring_paint_width: self.ring_paint_width(),
             cap_length: self.cap_length(),
+            ring_area_scale: self.ring_area_scale.unwrap_or(1.0),
         }
     }
 
@@ -401,6 +410,7 @@ impl Glove {
         Glove {
             surface: surface.clone(),
             cap_length: Some(sizes.cap_length),
+            ring_area_scale: Some(sizes.ring_area_scale),
             ..self.clone()
         }
     }
@@ -428,6 +438,9 @@ impl Glove {
             if let Some(v) = size.filter(|v| !(0.001..=0.05).contains(v)) {
                 return Err(GloveError::MarkerSize(name, v));
             }
+        }
+        if let Some(v) = self.ring_area_scale.filter(|v| !(0.2..=5.0).contains(v)) {
+            return Err(GloveError::RingAreaScale(v));
         }
         for (i, a) in self.palette.iter().enumerate() {
             let sum = a.rgb.iter().map(|&c| c as u32).sum::<u32>();

@@ -162,6 +162,14 @@ pub struct MarkerSizes {
     pub ring_paint_width: f64,
     /// Length of a fingertip's cap in the centre colour.
     pub cap_length: f64,
+    /// A whole ring's detected area over what its paint width and radius
+    /// give ([`MarkerModel::ring_area`]).
+    #[serde(default = "unit_scale")]
+    pub ring_area_scale: f64,
+}
+
+fn unit_scale() -> f64 {
+    1.0
 }
 
 /// Which points a glove's marker centroids measure.
@@ -561,8 +569,9 @@ impl MarkerModel {
         let z = band.centre.z;
         let ray = band.centre.try_normalize(1e-12)?;
         let sine = band.axis.cross(&ray).norm();
+        let scale = self.glove.as_ref().map_or(1.0, |(_, s)| s.ring_area_scale);
         (z > 0.0 && sine >= min_sine)
-            .then(|| 2.0 * band.radius * self.ring_paint_width * sine / (z * z))
+            .then(|| scale * 2.0 * band.radius * self.ring_paint_width * sine / (z * z))
     }
 
     /// Forgets what [`MarkerModel::see_occluders`] found: every band whole.

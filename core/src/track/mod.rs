@@ -110,6 +110,10 @@ pub struct Tracker {
     /// Keyframes and factors for learning the glove's dimensions.
     #[serde(default)]
     glove_learning: proportions::GloveLearning,
+    /// At each of those keyframes, its rings' detected area over the
+    /// marker model's (the median over its rings).
+    #[serde(default)]
+    ring_areas: Vec<f64>,
     /// Counts the changes of the model part ([`Tracker::model_part`]), so a
     /// saver writes it only when it changed.
     #[serde(skip)]
@@ -132,6 +136,8 @@ pub struct TrackerModel<'a> {
     learning: Cow<'a, proportions::ProportionLearning>,
     #[serde(default)]
     glove_learning: Cow<'a, proportions::GloveLearning>,
+    #[serde(default)]
+    ring_areas: Cow<'a, [f64]>,
 }
 
 /// What a tracker carries from frame to frame: motion, searches, the
@@ -229,6 +235,7 @@ impl Tracker {
             recovery: Default::default(),
             learning: Default::default(),
             glove_learning: Default::default(),
+            ring_areas: Vec::new(),
             model_revision: 0,
             scratch: Scratch::default(),
         }
@@ -244,6 +251,7 @@ impl Tracker {
             marked: self.marked,
             learning: Cow::Borrowed(&self.learning),
             glove_learning: Cow::Borrowed(&self.glove_learning),
+            ring_areas: Cow::Borrowed(&self.ring_areas),
         }
     }
 
@@ -274,6 +282,7 @@ impl Tracker {
             marked: model.marked,
             learning: model.learning.into_owned(),
             glove_learning: model.glove_learning.into_owned(),
+            ring_areas: model.ring_areas.into_owned(),
             frames: state.frames,
             motion: state.motion.into_owned(),
             last_good: state.last_good,
@@ -325,6 +334,7 @@ impl Tracker {
             marked: self.marked,
             marker_model: self.marker_model.clone(),
             glove_learning: self.glove_learning.clone(),
+            ring_areas: self.ring_areas.clone(),
             ..Tracker::new(self.camera.clone(), self.hand.clone(), self.config.clone())
         }
     }

@@ -175,6 +175,9 @@ impl Tracker {
             && welcome(&schedule)
             && let Some(due) = self.glove_learning.offer(&schedule, keyframe, || glove)
         {
+            if let Some(ratio) = self.size_ratio(&outcome.fit.pose, &outcome.targets) {
+                self.ring_areas.push(ratio * ratio);
+            }
             self.model_revision += 1;
             if due {
                 self.refit_glove();
@@ -324,8 +327,19 @@ impl Tracker {
     /// What the tracker has measured of the glove: `None` until a fit has
     /// run (and for markers on the joints).
     pub fn glove_measurement(&self) -> Option<GloveMeasurement> {
-        let (surface, sizes) = self.marker_model.glove()?.clone();
+        let (surface, mut sizes) = self.marker_model.glove()?.clone();
+        let first_fit = self.config.glove.first_fit_keyframes;
+        let ring_area_scale = (self.ring_areas.len() >= first_fit.max(1)).then(|| {
+            let mut ratios = self.ring_areas.clone();
+            ratios.sort_by(f64::total_cmp);
+            let n = ratios.len();
+            sizes.ring_area_scale * 0.5 * (ratios[(n - 1) / 2] + ratios[n / 2])
+        });
+        if let Some(scale) = ring_area_scale {
+            sizes.ring_area_scale = scale;
+        }
         Some(GloveMeasurement {
+            ring_area_scale,
             surface,
             sizes,
             factors: self.glove_learning.applied.or(self.glove_learning.theta)?,
@@ -344,4 +358,8 @@ pub struct GloveMeasurement {
     pub factors: GloveFactors,
     /// The keyframes they were measured from.
     pub keyframes: usize,
+    /// A whole ring's detected area over the model's, the median over the
+    /// keyframes (`sizes` carries it); `None` with too few rings seen
+    /// whole. Measured, not used while tracking.
+    pub ring_area_scale: Option<f64>,
 }

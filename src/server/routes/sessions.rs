@@ -157,6 +157,9 @@ pub struct GloveMeasuredView {
     pub tube_radius_factor: f64,
     /// Factor on the fingertip caps' length.
     pub cap_length_factor: f64,
+    /// A whole ring's detected area over what its paint width and radius
+    /// give (the glove's `ring_area_scale`); `null` with too few rings seen.
+    pub ring_area_scale: Option<f64>,
 }
 
 /// Show the session's glove with its dimensions as measured.
@@ -181,6 +184,7 @@ pub async fn get_session_glove(
                 palm_half_thickness_change: m.factors[0],
                 tube_radius_factor: m.factors[1].exp(),
                 cap_length_factor: m.factors[2].exp(),
+                ring_area_scale: m.ring_area_scale,
             }),
         },
         None => GloveView {
