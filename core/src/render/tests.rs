@@ -33,20 +33,25 @@ fn the_same_seed_renders_the_same_bytes_and_another_seed_does_not() {
     assert_eq!(a.markers, b.markers);
 }
 
-#[test]
-fn an_open_hand_facing_the_camera_shows_every_marker_near_its_joint() {
-    let camera = Camera::vga();
-    let hand = HandGeometry::default();
+/// An open hand 0.5 m from the camera, its palm plane across the view, `y` off the axis.
+fn open_hand_facing_the_camera(y: f64) -> Pose {
     let rot = nalgebra::Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[
         -V3::y(),
         -V3::z(),
         V3::x(),
     ]));
-    let pose = Pose::new(
-        V3::new(0.0, 0.09, 0.5),
+    Pose::new(
+        V3::new(0.0, y, 0.5),
         UnitQuaternion::from_rotation_matrix(&rot),
         [0.0; 20],
-    );
+    )
+}
+
+#[test]
+fn an_open_hand_facing_the_camera_shows_every_marker_near_its_joint() {
+    let camera = Camera::vga();
+    let hand = HandGeometry::default();
+    let pose = open_hand_facing_the_camera(0.09);
     let config = RenderConfig {
         clutter: 0,
         ..RenderConfig::default()
@@ -380,16 +385,7 @@ fn white_things_near_the_hand_are_not_taken_for_a_second_wrist() {
 fn a_sleeve_hides_the_share_of_the_wrist_band_it_covers() {
     let camera = Camera::vga();
     let hand = HandGeometry::default();
-    let rot = nalgebra::Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[
-        -V3::y(),
-        -V3::z(),
-        V3::x(),
-    ]));
-    let pose = Pose::new(
-        V3::new(0.0, 0.0, 0.5),
-        UnitQuaternion::from_rotation_matrix(&rot),
-        [0.0; 20],
-    );
+    let pose = open_hand_facing_the_camera(0.0);
     let wrist_area = |sleeve: f64| {
         let config = RenderConfig {
             clutter: 0,
