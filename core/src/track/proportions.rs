@@ -28,9 +28,6 @@ pub(super) struct Learning<B, const N: usize> {
     keyframes: Vec<Keyframe>,
     /// The learned factors.
     theta: Option<[f64; N]>,
-    /// The factors in use, where they differ from `theta`.
-    #[serde(default)]
-    applied: Option<[f64; N]>,
     /// Keyframes at which the last fit ran.
     fitted_at: usize,
 }
@@ -41,7 +38,6 @@ impl<B, const N: usize> Default for Learning<B, N> {
             base: None,
             keyframes: Vec::new(),
             theta: None,
-            applied: None,
             fitted_at: 0,
         }
     }
@@ -74,6 +70,19 @@ macro_rules! schedule_of {
             max_keyframe_rms_mm: $config.max_keyframe_rms_mm,
         }
     };
+}
+
+/// The learned glove factors the tracker uses: the glove file stands for a
+/// factor that moved less than `min_change`, since the marker model's own
+/// errors move the factors a little on a glove exactly as its file says.
+fn factors_in_use(theta: &GloveFactors, min_change: &GloveFactors) -> GloveFactors {
+    std::array::from_fn(|i| {
+        if theta[i].abs() >= min_change[i] {
+            theta[i]
+        } else {
+            0.0
+        }
+    })
 }
 
 /// How different two poses' shapes and orientations are, radians.
@@ -169,11 +178,13 @@ impl Tracker {
 
         let config = &self.config.glove;
         let schedule = schedule_of!(config);
-        if let Some(glove) = self.marker_model.glove().cloned()
+        if let Some(glove) = self.marker_model.glove()
             && config.learn
             && !self.glove_learning.done(&schedule)
             && welcome(&schedule)
-            && let Some(due) = self.glove_learning.offer(&schedule, keyframe, || glove)
+            && let Some(due) = self
+                .glove_learning
+                .offer(&schedule, keyframe, || glove.clone())
         {
             if let Some(ratio) = self.size_ratio(&outcome.fit.pose, &outcome.targets) {
                 self.ring_areas.push(ratio * ratio);
@@ -298,22 +309,11 @@ impl Tracker {
         self.scratch
             .fitter
             .unbudgeted(|fitter| fit_factors(fitter, &problem, keyframes, &mut theta));
-        // The glove file stands unless the frames clearly say otherwise:
-        // the marker model's own errors move the factors a little on a
-        // glove exactly as its file says.
-        let applied: GloveFactors = std::array::from_fn(|i| {
-            if theta[i].abs() >= config.min_change[i] {
-                theta[i]
-            } else {
-                0.0
-            }
-        });
         let views = self.marker_model.views();
-        let mut markers = shape(&applied).markers;
+        let mut markers = shape(&factors_in_use(&theta, &config.min_change)).markers;
         markers.set_views(&views);
         self.marker_model = markers;
         self.glove_learning.theta = Some(theta);
-        self.glove_learning.applied = Some(applied);
         self.glove_learning.fitted_at = self.glove_learning.keyframes.len();
     }
 
@@ -342,7 +342,7 @@ impl Tracker {
             ring_area_scale,
             surface,
             sizes,
-            factors: self.glove_learning.applied.or(self.glove_learning.theta)?,
+            factors: factors_in_use(&self.glove_learning.theta?, &self.config.glove.min_change),
             keyframes: self.glove_learning.keyframes.len(),
         })
     }
