@@ -193,6 +193,29 @@ fn calibrate_glove_measures_discs_standing_proud_of_the_palm_from_a_recording() 
     // Whole rings show about the area their paint gives (1.02× on these renders).
     let areas = measured.ring_area_scale.unwrap();
     assert!((0.85..1.2).contains(&areas), "ring area scale {areas}");
+    assert!(measured.marker_weights.is_none(), "weights written unasked");
+
+    // Asked, it weighs each kind by its errors at the recording's true
+    // poses: the wrist band's stray far more than a whole ring's.
+    let out = glovetrack(&[
+        "calibrate-glove",
+        "--recording",
+        &path("recording.json"),
+        "--marker-weights",
+        "-o",
+        &path("weighed.json"),
+    ]);
+    assert!(out.status.success(), "{out:?}");
+    let errors = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        errors.contains("marker errors at the true poses"),
+        "{errors}"
+    );
+    let weighed =
+        Glove::from_json(&std::fs::read_to_string(path("weighed.json")).unwrap()).unwrap();
+    let weights = weighed.marker_weights.expect("marker weights written");
+    assert!(weights.wrist_band < 0.5, "{weights:?}");
+    assert!(weights.mostly_hidden_ring < 0.5, "{weights:?}");
 
     // Marker lists measure nothing of a glove: a one-line error.
     let out = glovetrack(&["synth", "--frames", "5", "-o", &path("markers.json")]);

@@ -8,6 +8,7 @@ use glovetrack_core::TrackerConfig;
 use glovetrack_core::detect::Glove;
 use glovetrack_core::detect::calibrate::{CalibrationConfig, calibrate_palette};
 use glovetrack_core::sequence::GloveSpec;
+use glovetrack_core::track::MarkerErrors;
 
 use super::CliError;
 use super::detect::load_glove;
@@ -30,6 +31,14 @@ pub struct CalibrateArgs {
     /// the glove is measured).
     #[arg(long, requires = "recording")]
     pub config: Option<PathBuf>,
+    /// Also write `marker_weights`, each kind of marker weighed by the
+    /// inverse of its centroid's error variance at the recording's true
+    /// poses (its frames' `truth.params`), or else by its residuals'
+    /// (the config's `glove.learn_marker_weights`). The errors are printed
+    /// either way. Off by default: on our renders such weights tracked
+    /// worse than the default ones (docs/gloves.md).
+    #[arg(long, requires = "recording")]
+    pub marker_weights: bool,
     /// Where to write the calibrated glove JSON.
     #[arg(short = 'o', long)]
     pub output: PathBuf,
@@ -42,7 +51,7 @@ pub fn run(args: CalibrateArgs) -> Result<(), CliError> {
     }
     if let Some(recording) = &args.recording {
         let config = crate::io::read_tracker_config(args.config.as_deref())?;
-        glove = measure(&glove, recording, config)?;
+        glove = measure(&glove, recording, config, args.marker_weights)?;
     }
     let text = serde_json::to_string_pretty(&glove).map_err(|e| CliError::Other(e.to_string()))?;
     std::fs::write(&args.output, text + "\n")
@@ -78,6 +87,7 @@ fn measure(
     glove: &Glove,
     recording: &std::path::Path,
     config: TrackerConfig,
+    write_weights: bool,
 ) -> Result<Glove, CliError> {
     let (mut seq, hand) = crate::io::read_sequence(recording)?;
     if seq.frames.iter().all(|f| f.markers.is_some()) {
@@ -90,8 +100,20 @@ fn measure(
     seq.glove = GloveSpec::Inline(spec);
     let frames = crate::io::frame_sources(&seq, recording)?;
     let mut tracker = frames.tracker(&seq, hand, config);
+    let mut known_poses = Vec::new();
     for (i, frame) in seq.frames.iter().enumerate() {
-        tracker.track(frame.t, &frames.observations(i, frame)?);
+        let observations = frames.observations(i, frame)?;
+        tracker.track(frame.t, &observations);
+        if let Some(params) = frame.truth.as_ref().and_then(|t| t.params.as_ref()) {
+            known_poses.push((params.to_pose(), observations));
+        }
+    }
+    // Where the recording knows its poses, each marker's error there, on
+    // the glove as measured (an error the dimensions explain is not noise).
+    let mut at_truth = tracker.fresh();
+    let mut errors = MarkerErrors::default();
+    for (pose, observations) in &known_poses {
+        at_truth.add_marker_errors(pose, observations, &mut errors);
     }
     let measured = tracker.glove_measurement().ok_or_else(|| {
         CliError::Input(format!(
@@ -105,13 +127,38 @@ fn measure(
     let areas = measured
         .ring_area_scale
         .map_or("not measured".to_string(), |s| format!("{s:.3}"));
+    let marker_weights = errors
+        .weights(&tracker.marker_weights())
+        .or(measured.marker_weights);
+    if errors.counts()[0] > 0 {
+        let sigmas: Vec<String> = MarkerErrors::kinds()
+            .iter()
+            .zip(errors.sigma_px())
+            .zip(errors.counts())
+            .map(|((kind, sigma), n)| match sigma {
+                Some(s) => format!("{kind:?} {s:.3} px ({n})"),
+                None => format!("{kind:?} too few ({n})"),
+            })
+            .collect();
+        eprintln!("marker errors at the true poses: {}", sigmas.join(", "));
+    }
+    let weights = marker_weights.map_or("not measured".to_string(), |w| {
+        format!(
+            "disc {:.3}, mostly hidden ring {:.3}, cap {:.3}, wrist band {:.3}",
+            w.disc, w.mostly_hidden_ring, w.cap, w.wrist_band
+        )
+    });
     eprintln!(
         "measured from {} keyframes: palm half thickness {:+.4} of hand length, \
-         tube radii x{:.3}, caps x{:.3}, ring area scale {areas}",
+         tube radii x{:.3}, caps x{:.3}, ring area scale {areas}; marker weights {weights}",
         measured.keyframes,
         thickness,
         radius.exp(),
         cap.exp()
     );
-    Ok(glove.with_measured(&measured.surface, &measured.sizes))
+    Ok(glove.with_measured(
+        &measured.surface,
+        &measured.sizes,
+        marker_weights.as_ref().filter(|_| write_weights),
+    ))
 }

@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::model::{
     Finger, GloveSurface, HandGeometry, Joint, MarkerModel, MarkerPlacement, MarkerSizes,
+    MarkerWeights,
 };
 use crate::sequence::{GloveName, GloveSpec, InputError, parse_json};
 
@@ -103,6 +104,10 @@ pub struct Glove {
     /// give, as measured (`calibrate-glove --recording`). Absent: 1.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ring_area_scale: Option<f64>,
+    /// How much each kind of marker weighs in the fit, as measured
+    /// (`calibrate-glove --recording`). Absent: the tracker's configuration.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub marker_weights: Option<MarkerWeights>,
     /// What the marker centroids measure. Absent: the surface for image
     /// frames (the detector's centroids), the joints for marker lists.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -152,6 +157,8 @@ pub enum GloveError {
     MarkerSize(&'static str, f64),
     #[error("glove: ring_area_scale must be between 0.2 and 5, got {0}")]
     RingAreaScale(f64),
+    #[error("glove: {0}")]
+    MarkerWeights(String),
 }
 
 /// Most palette colours a glove may have (the classifier's class codes).
@@ -236,6 +243,7 @@ impl Glove {
             cap_length: None,
             wrist_band_width: None,
             ring_area_scale: None,
+            marker_weights: None,
             marker_placement: None,
         }
     }
@@ -265,6 +273,7 @@ impl Glove {
             cap_length: None,
             wrist_band_width: None,
             ring_area_scale: None,
+            marker_weights: None,
             marker_placement: None,
         }
     }
@@ -400,17 +409,24 @@ impl Glove {
             MarkerPlacement::Joints => MarkerModel::on_joints(),
             MarkerPlacement::Surface => {
                 MarkerModel::on_surface(hand, &self.surface, &self.marker_sizes())
+                    .with_weights(self.marker_weights)
             }
         }
     }
 
     /// This glove with its surface and paint sizes as measured
     /// ([`crate::track::GloveMeasurement`]).
-    pub fn with_measured(&self, surface: &GloveSurface, sizes: &MarkerSizes) -> Glove {
+    pub fn with_measured(
+        &self,
+        surface: &GloveSurface,
+        sizes: &MarkerSizes,
+        weights: Option<&MarkerWeights>,
+    ) -> Glove {
         Glove {
             surface: surface.clone(),
             cap_length: Some(sizes.cap_length),
             ring_area_scale: Some(sizes.ring_area_scale),
+            marker_weights: weights.copied().or(self.marker_weights),
             ..self.clone()
         }
     }
@@ -441,6 +457,9 @@ impl Glove {
         }
         if let Some(v) = self.ring_area_scale.filter(|v| !(0.2..=5.0).contains(v)) {
             return Err(GloveError::RingAreaScale(v));
+        }
+        if let Some(weights) = &self.marker_weights {
+            weights.validate().map_err(GloveError::MarkerWeights)?;
         }
         for (i, a) in self.palette.iter().enumerate() {
             let sum = a.rgb.iter().map(|&c| c as u32).sum::<u32>();

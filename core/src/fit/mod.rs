@@ -155,6 +155,19 @@ pub struct FitResult {
     pub rms_px: f64,
 }
 
+/// One marker's residual at a fitted pose, and how much of it the fit
+/// could not absorb.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PointResidual {
+    /// Squared pixel distance from the projected marker point to its target.
+    pub squared_px: f64,
+    /// Share of the point's two residual components the fit left free,
+    /// 1 − ½·tr(Jⱼ·H⁻¹·Jⱼᵀ), in [0, 1]: a point that alone settles some
+    /// parameters keeps a small residual however far its centroid strays,
+    /// so its squared residual over twice this share estimates its noise.
+    pub free_share: f64,
+}
+
 /// Reusable workspace for fits: kinematics and two sets of normal equations
 /// (the current point's and a candidate's), so an iteration never allocates.
 /// It also keeps the iteration budget its fits draw from.
@@ -330,6 +343,45 @@ impl Fitter {
     ) -> Option<[f64; NUM_PARAMS]> {
         let (hess, _) = self.normal_equations(config, problem, pose);
         Some(inverse_diagonal(&hess.cholesky()?.unpack()))
+    }
+
+    /// Each target's residual at `pose` (a fitted one) and the share of it
+    /// the fit left free; `None` for points without a target, and for all
+    /// where the system is singular.
+    pub fn point_residuals(
+        &mut self,
+        config: &FitConfig,
+        problem: &Problem,
+        pose: &Pose,
+    ) -> [Option<PointResidual>; NUM_JOINTS] {
+        let mut out = [None; NUM_JOINTS];
+        let hess = *self.normal_equations(config, problem, pose).0;
+        let Some(chol) = hess.cholesky() else {
+            return out;
+        };
+        let kin = &self.kin;
+        let inv_sigma = 1.0 / config.marker_sigma_px;
+        for (j, out) in out.iter_mut().enumerate() {
+            let w = problem.targets.weight[j];
+            if w <= 0.0 {
+                continue;
+            }
+            // The rows as the fit weighs them (weight, noise, robust loss).
+            let (uv, proj) = problem.camera.project_with_jacobian(&kin.markers[j]);
+            let scale = w.sqrt() * inv_sigma;
+            let offset = uv - problem.targets.uv[j];
+            let (_, drho) = config.robust_loss.apply((offset * scale).norm_squared());
+            let mut rows = proj * problem.markers.dense_jacobian(kin, j) * (scale * drho.sqrt());
+            for i in (0..NUM_PARAMS).filter(|&i| !problem.active[i]) {
+                rows.column_mut(i).fill(0.0);
+            }
+            let leverage = (rows * chol.solve(&rows.transpose())).trace();
+            *out = Some(PointResidual {
+                squared_px: offset.norm_squared(),
+                free_share: (1.0 - 0.5 * leverage).clamp(0.0, 1.0),
+            });
+        }
+        out
     }
 
     /// The kinematics of the last evaluated pose.

@@ -421,3 +421,66 @@ fn fits_share_the_budget_and_unbudgeted_work_is_neither_capped_nor_counted() {
     assert_eq!(outside.iterations, free.iterations);
     assert_eq!(fitter.spent(), 3);
 }
+
+#[test]
+fn a_points_free_share_is_what_its_fit_leaves_of_a_nudge_to_its_target() {
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let (hand, camera) = (HandGeometry::default(), Camera::vga());
+    let pose = random_pose(&mut rng, &hand);
+    let mut targets = exact_targets(&hand, &camera, &pose);
+    // Some points weigh more, some are missing: their leverages differ.
+    targets.weight[5] = 20.0;
+    targets.weight[0] = 0.3;
+    for j in [3, 12, 16] {
+        targets.clear(j);
+    }
+    let prior = Prior {
+        pose,
+        sigma: [0.05; NUM_PARAMS],
+    };
+    let config = FitConfig {
+        robust_loss: RobustLoss::Squared {},
+        gradient_tolerance: 1e-14,
+        step_tolerance: 1e-12,
+        relative_decrease: 0.0,
+        ..FitConfig::default()
+    };
+    let markers = MarkerModel::on_joints();
+    let problem = Problem {
+        hand: &hand,
+        markers: &markers,
+        camera: &camera,
+        targets: &targets,
+        prior: Some(&prior),
+        active: &ALL_ACTIVE,
+    };
+    let mut fitter = Fitter::default();
+    let shares = fitter.point_residuals(&config, &problem, &pose);
+    let nudge = 0.05;
+    for j in [0, 5, 8, 10, 20] {
+        // How far the fitted point follows its target, per axis.
+        let mut followed = 0.0;
+        for axis in 0..2 {
+            let mut nudged = targets;
+            nudged.uv[j][axis] += nudge;
+            let nudged = Problem {
+                hand: &hand,
+                markers: &markers,
+                camera: &camera,
+                targets: &nudged,
+                prior: Some(&prior),
+                active: &ALL_ACTIVE,
+            };
+            let fit = fitter.fit(&config, &nudged, &pose);
+            fitter.residuals_px(&nudged, &fit.pose);
+            let moved = camera.project(&fitter.kinematics().markers[j]) - targets.uv[j];
+            followed += moved[axis] / nudge;
+        }
+        let free_share = shares[j].unwrap().free_share;
+        assert!(
+            (free_share - (1.0 - 0.5 * followed)).abs() < 0.02,
+            "point {j}: free share {free_share:.3}, the fit followed {followed:.3} of 2"
+        );
+    }
+    assert!(shares[3].is_none() && shares[5].unwrap().free_share < shares[0].unwrap().free_share);
+}

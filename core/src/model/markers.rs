@@ -234,6 +234,10 @@ pub struct MarkerModel {
     /// The glove surface and paint sizes a surface model was built from.
     #[serde(default)]
     glove: Option<(GloveSurface, MarkerSizes)>,
+    /// How much each kind of marker weighs, where the glove says or the
+    /// tracker measured it (`None`: the tracker's configuration says).
+    #[serde(default)]
+    weights: Option<MarkerWeights>,
 }
 
 /// What [`MarkerModel::see_occluders`] found of the rings at one pose.
@@ -241,6 +245,93 @@ pub struct MarkerModel {
 pub struct MarkerViews {
     band_views: [[f64; 3]; NUM_JOINTS],
     band_samples_seen: [u8; NUM_JOINTS],
+}
+
+/// What paint a point's marker is: its centroid strays by an amount of its
+/// own ([`MarkerWeights`]).
+#[derive(Copy, Clone, Debug, PartialEq, Eq, Hash)]
+pub enum MarkerKind {
+    /// A point measured on its joint (a marker list).
+    Joint,
+    /// A disc on the back of the palm.
+    Disc,
+    /// A finger ring seen whole or in good part.
+    Ring,
+    /// A finger ring the pose shows mostly hidden
+    /// ([`MarkerModel::ring_mostly_hidden`]).
+    MostlyHiddenRing,
+    /// A fingertip cap.
+    Cap,
+    /// The wrist band.
+    WristBand,
+}
+
+/// How much a marker of each kind weighs in a fit, relative to a ring seen
+/// whole (and to a point on its joint): 1/σ², with σ the kind's centroid
+/// noise over a whole ring's. Each weight scales the squared residual
+/// inside the robust loss, times the detection's score.
+#[derive(Copy, Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MarkerWeights {
+    pub disc: f64,
+    pub mostly_hidden_ring: f64,
+    pub cap: f64,
+    pub wrist_band: f64,
+}
+
+impl MarkerWeights {
+    /// Every kind weighed as a whole ring.
+    pub const EVEN: MarkerWeights = MarkerWeights {
+        disc: 1.0,
+        mostly_hidden_ring: 1.0,
+        cap: 1.0,
+        wrist_band: 1.0,
+    };
+
+    /// Weights this far from a ring's either way are refused: past them a
+    /// kind either decides the fit alone or says nothing.
+    pub const RANGE: std::ops::RangeInclusive<f64> = 1e-3..=1e3;
+
+    /// The weight of a marker of `kind`.
+    pub fn of(&self, kind: MarkerKind) -> f64 {
+        match kind {
+            MarkerKind::Joint | MarkerKind::Ring => 1.0,
+            MarkerKind::Disc => self.disc,
+            MarkerKind::MostlyHiddenRing => self.mostly_hidden_ring,
+            MarkerKind::Cap => self.cap,
+            MarkerKind::WristBand => self.wrist_band,
+        }
+    }
+
+    /// A mutable reference to the weight of `kind` (`None` for the
+    /// reference kinds, whose weight is 1).
+    pub fn of_mut(&mut self, kind: MarkerKind) -> Option<&mut f64> {
+        match kind {
+            MarkerKind::Joint | MarkerKind::Ring => None,
+            MarkerKind::Disc => Some(&mut self.disc),
+            MarkerKind::MostlyHiddenRing => Some(&mut self.mostly_hidden_ring),
+            MarkerKind::Cap => Some(&mut self.cap),
+            MarkerKind::WristBand => Some(&mut self.wrist_band),
+        }
+    }
+
+    /// Checks each weight lies in [`Self::RANGE`].
+    pub fn validate(&self) -> Result<(), String> {
+        let weights = [
+            ("disc", self.disc),
+            ("mostly_hidden_ring", self.mostly_hidden_ring),
+            ("cap", self.cap),
+            ("wrist_band", self.wrist_band),
+        ];
+        match weights.iter().find(|(_, w)| !Self::RANGE.contains(w)) {
+            Some((name, w)) => Err(format!(
+                "marker_weights.{name} must lie in {:?}..={:?}, got {w}",
+                Self::RANGE.start(),
+                Self::RANGE.end()
+            )),
+            None => Ok(()),
+        }
+    }
 }
 
 /// How many glove dimensions a tracker learns ([`GloveSurface::with_factors`]).
@@ -273,6 +364,7 @@ impl MarkerModel {
             band_samples_seen: all_samples_seen(),
             ring_paint_width: 0.0,
             glove: None,
+            weights: None,
         }
     }
 
@@ -319,6 +411,32 @@ impl MarkerModel {
             band_samples_seen: all_samples_seen(),
             ring_paint_width: sizes.ring_paint_width,
             glove: Some((surface.clone(), *sizes)),
+            weights: None,
+        }
+    }
+
+    /// This model with the marker weights `weights` (`None`: the tracker's
+    /// configuration's).
+    pub fn with_weights(mut self, weights: Option<MarkerWeights>) -> MarkerModel {
+        self.weights = weights;
+        self
+    }
+
+    /// The marker weights this model carries, if any.
+    pub fn weights(&self) -> Option<&MarkerWeights> {
+        self.weights.as_ref()
+    }
+
+    /// What paint point `j`'s marker is, as the last
+    /// [`MarkerModel::see_occluders`] (or [`MarkerModel::set_views`]) saw it.
+    pub fn kind(&self, j: usize) -> MarkerKind {
+        match self.offsets[j] {
+            Offset::None => MarkerKind::Joint,
+            Offset::Hand { .. } => MarkerKind::Disc,
+            Offset::Ring { .. } if self.ring_mostly_hidden(j) => MarkerKind::MostlyHiddenRing,
+            Offset::Ring { .. } => MarkerKind::Ring,
+            Offset::Cap { .. } => MarkerKind::Cap,
+            Offset::Wrist { .. } => MarkerKind::WristBand,
         }
     }
 

@@ -16,8 +16,8 @@ pub use joints::{
 };
 pub use kinematics::{Kinematics, SPARSE_COLUMNS, forward_kinematics};
 pub use markers::{
-    GloveFactors, GloveSurface, MarkerModel, MarkerPlacement, MarkerSizes, MarkerViews,
-    NUM_GLOVE_FACTORS,
+    GloveFactors, GloveSurface, MarkerKind, MarkerModel, MarkerPlacement, MarkerSizes, MarkerViews,
+    MarkerWeights, NUM_GLOVE_FACTORS,
 };
 pub use occlusion::{visible_among, visible_markers_among, visible_points};
 pub use pose::{ANGLES, ORIENTATION, Pose, PoseDelta};

@@ -5,6 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::fit::FitConfig;
+use crate::model::MarkerWeights;
 
 /// Tuning of the whole tracker.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -240,6 +241,23 @@ pub struct GloveLearningConfig {
     /// the glove file's value. On renders of a glove exactly as its file
     /// says, the factors came out within about half of these.
     pub min_change: [f64; 3],
+    /// Weight of the wrist band, against a whole ring, in the refits of
+    /// the glove's dimensions. It is their witness of where the palm lies
+    /// below the discs, and its errors, mostly the light's at each pose,
+    /// partly cancel over keyframes of many poses. Weighed at 0.04, as a
+    /// glove's measured `marker_weights` may weigh it, discs 0.02 hand
+    /// lengths proud were measured as flat.
+    pub wrist_band_weight: f64,
+    /// Measure each kind of marker's weight from the residuals of the
+    /// well-tracked frames (leverage taken out), in place of the glove
+    /// file's or the configuration's.
+    pub learn_marker_weights: bool,
+    /// Well-tracked frames gathered for each measurement of the marker weights.
+    pub marker_weight_frames: u32,
+    /// Degrees of freedom, at its weight in force, that each kind's
+    /// measured variance is pooled with: a kind seen at few points keeps
+    /// about the weight it had.
+    pub marker_weight_prior_dof: f64,
 }
 
 impl Default for GloveLearningConfig {
@@ -255,6 +273,10 @@ impl Default for GloveLearningConfig {
             max_keyframe_rms_mm: 3.0,
             max_iterations: 6,
             min_change: [0.01, 0.1, 0.1],
+            wrist_band_weight: 0.3,
+            learn_marker_weights: false,
+            marker_weight_frames: 50,
+            marker_weight_prior_dof: 4.0,
         }
     }
 }
@@ -365,8 +387,9 @@ pub struct CorrespondenceConfig {
     pub leave_out_spurious: bool,
     /// Weight of a wrist band found in an image, times its score: its
     /// centroid moves with the light (the band's dim side is not told from
-    /// grey) and with what the hand hides of it, 1.5–2 px where a ring's
-    /// moves 0.5 px and a disc's 0.1 px.
+    /// grey) and with what the hand hides of it: at the true poses of
+    /// renders 0.8–1.8 px where a whole ring's strays 0.2 px. The weight
+    /// those errors give, 0.04, tracked no better (docs/TUNING.md).
     pub image_wrist_weight: f64,
     /// Weight, times its score, of a disc on the back of the palm (MCPs and
     /// the thumb's CMC) found in an image. A disc's centroid strays 0.1 px
@@ -380,6 +403,21 @@ pub struct CorrespondenceConfig {
     /// rings' centroids lie several pixels from the model's, against under
     /// a pixel for rings seen whole.
     pub mostly_hidden_ring_weight: f64,
+    /// Weight, times its score, of a fingertip cap found in an image.
+    pub image_cap_weight: f64,
+}
+
+impl CorrespondenceConfig {
+    /// The image weights as [`MarkerWeights`]: the weights of a glove that
+    /// neither says nor has measured its own.
+    pub fn marker_weights(&self) -> MarkerWeights {
+        MarkerWeights {
+            disc: self.image_disc_weight,
+            mostly_hidden_ring: self.mostly_hidden_ring_weight,
+            cap: self.image_cap_weight,
+            wrist_band: self.image_wrist_weight,
+        }
+    }
 }
 
 impl Default for CorrespondenceConfig {
@@ -396,6 +434,7 @@ impl Default for CorrespondenceConfig {
             image_wrist_weight: 0.3,
             image_disc_weight: 20.0,
             mostly_hidden_ring_weight: 0.1,
+            image_cap_weight: 1.0,
         }
     }
 }

@@ -3,6 +3,7 @@
 
 mod config;
 mod correspondence;
+mod noise;
 mod predict;
 mod proportions;
 mod smooth;
@@ -13,6 +14,7 @@ pub use config::{
     GloveLearningConfig, PredictionConfig, PredictionModel, ProportionsConfig, StatusConfig,
     TrackerConfig,
 };
+pub use noise::MarkerErrors;
 pub use predict::Motion;
 pub use proportions::GloveMeasurement;
 pub use smooth::{
@@ -30,8 +32,8 @@ use crate::camera::Camera;
 use crate::descriptor::{Descriptor, Params, PerAngle, Quality, Status, Velocities};
 use crate::fit::{ALL_ACTIVE, FitConfig, FitResult, Fitter, Prior, Problem, Targets};
 use crate::model::{
-    ANGLES, Finger, HandGeometry, Joint, Kinematics, MarkerModel, NUM_ANGLES, NUM_JOINTS,
-    NUM_PARAMS, Pose, forward_kinematics, visible_among, visible_markers_among,
+    ANGLES, Finger, HandGeometry, Joint, Kinematics, MarkerModel, MarkerWeights, NUM_ANGLES,
+    NUM_JOINTS, NUM_PARAMS, Pose, forward_kinematics, visible_among, visible_markers_among,
 };
 use crate::sequence::{Label, Observation};
 use correspondence::{FingerCandidates, FingerChoice, FingerPoints};
@@ -104,6 +106,10 @@ pub struct Tracker {
     /// Running estimate of the marker RMS while tracking, pixels: the
     /// frame's own noise level, against which trouble is judged.
     noise_px: Option<f64>,
+    /// Residuals by marker kind gathered toward the next measure of the
+    /// marker weights.
+    #[serde(default)]
+    marker_noise: noise::MarkerNoise,
     /// Keyframes and factors for learning assumed proportions.
     #[serde(default)]
     learning: proportions::ProportionLearning,
@@ -155,6 +161,8 @@ pub struct TrackerState<'a> {
     acquired: Option<(Pose, u32)>,
     recovery: Cow<'a, start::Search>,
     noise_px: Option<f64>,
+    #[serde(default)]
+    marker_noise: Cow<'a, noise::MarkerNoise>,
 }
 
 /// Per-frame buffers, reused.
@@ -228,6 +236,7 @@ impl Tracker {
             last_seen: [f64::MIN; NUM_JOINTS],
             last_supported: f64::MIN,
             noise_px: None,
+            marker_noise: Default::default(),
             hidden_tried: [(0, 0); 5],
             search_wait: (0, 0),
             acquisition: Default::default(),
@@ -269,6 +278,7 @@ impl Tracker {
             acquired: self.acquired,
             recovery: Cow::Borrowed(&self.recovery),
             noise_px: self.noise_px,
+            marker_noise: Cow::Borrowed(&self.marker_noise),
         }
     }
 
@@ -294,6 +304,7 @@ impl Tracker {
             acquired: state.acquired,
             recovery: state.recovery.into_owned(),
             noise_px: state.noise_px,
+            marker_noise: state.marker_noise.into_owned(),
             model_revision: 0,
             scratch: Scratch::default(),
         }
@@ -534,20 +545,16 @@ impl Tracker {
     /// How much a candidate of point `j` scored `score` weighs in the fit:
     /// in images, by how far its kind of marker's centroid strays.
     fn target_weight(&self, j: usize, score: f64) -> f64 {
-        let c = &self.config.correspondence;
-        let model = &self.marker_model;
-        let kind = if model.is_on_joints() {
-            1.0
-        } else if j == Joint::Wrist.index() {
-            c.image_wrist_weight
-        } else if model.is_disc(j) {
-            c.image_disc_weight
-        } else if model.ring_mostly_hidden(j) {
-            c.mostly_hidden_ring_weight
-        } else {
-            1.0
-        };
-        score * kind
+        score * self.marker_weights().of(self.marker_model.kind(j))
+    }
+
+    /// How much each kind of marker weighs: as the marker model says (the
+    /// glove file, or what the tracker measured), else the configuration.
+    pub fn marker_weights(&self) -> MarkerWeights {
+        self.marker_model
+            .weights()
+            .copied()
+            .unwrap_or_else(|| self.config.correspondence.marker_weights())
     }
 
     /// Points whose nearest candidate does not clearly beat the next one.
@@ -1181,6 +1188,9 @@ impl Tracker {
             self.motion = None;
             return;
         }
+        let gathers =
+            status == Status::Tracking && !outcome.troubled && self.learns_marker_weights();
+        let mut residuals = None;
         match (&mut self.motion, outcome.predicted) {
             (Some(m), Some(predicted)) if !outcome.restarted => {
                 // Each parameter's gain: the share of its prior information
@@ -1203,6 +1213,14 @@ impl Tracker {
                     ),
                     PredictionModel::Thesis | PredictionModel::Static => None,
                 };
+                // Fitted with the motion term, as every tracked frame is.
+                if gathers {
+                    residuals = Some(self.scratch.fitter.point_residuals(
+                        &self.scratch.fit_config,
+                        &problem,
+                        &outcome.fit.pose,
+                    ));
+                }
                 let gains = match variance {
                     Some(v) => {
                         std::array::from_fn(|i| 1.0 - v[i] / (prior.sigma[i] * prior.sigma[i]))
@@ -1218,6 +1236,9 @@ impl Tracker {
                 );
             }
             _ => self.motion = Some(Motion::start(outcome.fit.pose, t)),
+        }
+        if let Some(residuals) = residuals {
+            self.gather_marker_noise(&outcome.targets, &residuals);
         }
         if status == Status::Uncertain
             && let Some(m) = &mut self.motion

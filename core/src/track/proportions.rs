@@ -5,11 +5,12 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::noise::reweigh;
 use super::{Outcome, Tracker};
 use crate::fit::{FactorsProblem, FitConfig, Keyframe, Shaped, fit_factors, proportions_shape};
 use crate::model::{
     Finger, GloveFactors, GloveSurface, HandGeometry, Joint, MarkerModel, MarkerSizes,
-    NUM_GLOVE_FACTORS, NUM_PROPORTIONS, Pose, Proportions,
+    MarkerWeights, NUM_GLOVE_FACTORS, NUM_PROPORTIONS, Pose, Proportions,
 };
 
 /// Iteration cap of a keyframe's refit.
@@ -25,7 +26,7 @@ pub(super) struct Learning<B, const N: usize> {
     /// What the learned factors apply to (set at the first keyframe).
     base: Option<B>,
     /// Frames of varied shape that fitted well.
-    keyframes: Vec<Keyframe>,
+    pub(super) keyframes: Vec<Keyframe>,
     /// The learned factors.
     theta: Option<[f64; N]>,
     /// Keyframes at which the last fit ran.
@@ -305,12 +306,21 @@ impl Tracker {
             .glove_learning
             .theta
             .unwrap_or([0.0; NUM_GLOVE_FACTORS]);
+        let in_force = self.marker_weights();
+        let learning = MarkerWeights {
+            wrist_band: config.wrist_band_weight,
+            ..in_force
+        };
         let keyframes = &mut self.glove_learning.keyframes;
+        reweigh(keyframes, &self.marker_model, &in_force, &learning);
         self.scratch
             .fitter
             .unbudgeted(|fitter| fit_factors(fitter, &problem, keyframes, &mut theta));
+        reweigh(keyframes, &self.marker_model, &learning, &in_force);
+        let in_use = factors_in_use(&theta, &config.min_change);
+        let weights = self.marker_model.weights().copied();
         let views = self.marker_model.views();
-        let mut markers = shape(&factors_in_use(&theta, &config.min_change)).markers;
+        let mut markers = shape(&in_use).markers.with_weights(weights);
         markers.set_views(&views);
         self.marker_model = markers;
         self.glove_learning.theta = Some(theta);
@@ -329,12 +339,8 @@ impl Tracker {
     pub fn glove_measurement(&self) -> Option<GloveMeasurement> {
         let (surface, mut sizes) = self.marker_model.glove()?.clone();
         let first_fit = self.config.glove.first_fit_keyframes;
-        let ring_area_scale = (self.ring_areas.len() >= first_fit.max(1)).then(|| {
-            let mut ratios = self.ring_areas.clone();
-            ratios.sort_by(f64::total_cmp);
-            let n = ratios.len();
-            sizes.ring_area_scale * 0.5 * (ratios[(n - 1) / 2] + ratios[n / 2])
-        });
+        let ring_area_scale = (self.ring_areas.len() >= first_fit.max(1))
+            .then(|| sizes.ring_area_scale * median(&mut self.ring_areas.clone()));
         if let Some(scale) = ring_area_scale {
             sizes.ring_area_scale = scale;
         }
@@ -344,8 +350,16 @@ impl Tracker {
             sizes,
             factors: factors_in_use(&self.glove_learning.theta?, &self.config.glove.min_change),
             keyframes: self.glove_learning.keyframes.len(),
+            marker_weights: self.learns_marker_weights().then(|| self.marker_weights()),
         })
     }
+}
+
+/// The median of `values` (reordered), which must not be empty.
+pub(super) fn median(values: &mut [f64]) -> f64 {
+    values.sort_by(f64::total_cmp);
+    let n = values.len();
+    0.5 * (values[(n - 1) / 2] + values[n / 2])
 }
 
 /// The glove's dimensions as tracking measured them.
@@ -362,4 +376,7 @@ pub struct GloveMeasurement {
     /// keyframes (`sizes` carries it); `None` with too few rings seen
     /// whole. Measured, not used while tracking.
     pub ring_area_scale: Option<f64>,
+    /// How much each kind of marker weighs, measured from the keyframes'
+    /// residuals (`None` when not measured).
+    pub marker_weights: Option<MarkerWeights>,
 }

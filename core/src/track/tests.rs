@@ -3,7 +3,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::*;
-use crate::model::{Handedness, NUM_ANGLES};
+use crate::model::{Handedness, MarkerKind, NUM_ANGLES};
 
 /// A smooth path: the hand turns and travels while it closes and opens.
 fn path(i: usize, fps: f64) -> Pose {
@@ -940,4 +940,104 @@ fn numbers_no_camera_makes_never_give_a_tracking_frame_or_a_non_finite_joint() {
             );
         }
     }
+}
+
+/// Surface markers along [`path`] with Gaussian noise per coordinate of
+/// `sigma_px(kind)` pixels: `frames` frames of (true pose, observations).
+fn noisy_surface_markers(
+    tracker: &Tracker,
+    frames: usize,
+    sigma_px: impl Fn(MarkerKind) -> f64,
+) -> Vec<(Pose, Vec<Observation>)> {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let normal = rand_distr::Normal::new(0.0, 1.0).unwrap();
+    let model = tracker.marker_model();
+    (0..frames)
+        .map(|i| {
+            let pose = path(i, 30.0);
+            let mut kin = Kinematics::default();
+            kin.update(tracker.hand(), &pose);
+            model.place(&mut kin);
+            let observations = (0..NUM_JOINTS)
+                .map(|j| {
+                    let uv = tracker.camera().project(&kin.markers[j]);
+                    let s = sigma_px(model.kind(j));
+                    Observation {
+                        label: Label::Joint(Joint::ALL[j]),
+                        u: uv.x + s * rng.sample(normal),
+                        v: uv.y + s * rng.sample(normal),
+                        score: 1.0,
+                        area: 0.0,
+                    }
+                })
+                .collect();
+            (pose, observations)
+        })
+        .collect()
+}
+
+/// Centroid noise per kind as the tests draw it: discs five times steadier
+/// than rings, the wrist band four times less.
+fn drawn_sigma_px(kind: MarkerKind) -> f64 {
+    match kind {
+        MarkerKind::Disc => 0.1,
+        MarkerKind::WristBand => 2.0,
+        _ => 0.5,
+    }
+}
+
+fn surface_tracker(config: TrackerConfig) -> Tracker {
+    let hand = HandGeometry::default();
+    let mut tracker = Tracker::new(Camera::vga(), hand.clone(), config);
+    tracker.set_marker_model(crate::detect::Glove::unique().marker_model(&hand, true));
+    tracker
+}
+
+#[test]
+fn marker_errors_at_the_true_poses_measure_each_kinds_noise() {
+    let mut tracker = surface_tracker(TrackerConfig::default());
+    let mut errors = MarkerErrors::default();
+    for (pose, observations) in noisy_surface_markers(&tracker, 60, drawn_sigma_px) {
+        tracker.add_marker_errors(&pose, &observations, &mut errors);
+    }
+    let sigma = errors.sigma_px();
+    for (kind, sigma) in MarkerErrors::kinds().into_iter().zip(sigma) {
+        if matches!(
+            kind,
+            MarkerKind::Ring | MarkerKind::Disc | MarkerKind::WristBand
+        ) {
+            let sigma = sigma.unwrap_or_else(|| panic!("{kind:?} not measured"));
+            let drawn = drawn_sigma_px(kind);
+            assert!(
+                (sigma / drawn - 1.0).abs() < 0.15,
+                "{kind:?}: {sigma:.3} px measured, {drawn} px drawn"
+            );
+        }
+    }
+    let weights = errors.weights(&MarkerWeights::EVEN).unwrap();
+    assert!(
+        (weights.disc / 25.0 - 1.0).abs() < 0.3 && (weights.wrist_band / 0.0625 - 1.0).abs() < 0.3,
+        "{weights:?}"
+    );
+}
+
+#[test]
+fn tracking_moves_even_marker_weights_toward_each_kinds_noise() {
+    let mut config = TrackerConfig::default();
+    config.correspondence.image_disc_weight = 1.0;
+    config.correspondence.image_wrist_weight = 1.0;
+    config.glove.learn_marker_weights = true;
+    let mut tracker = surface_tracker(config);
+    for (i, (_, observations)) in noisy_surface_markers(&tracker, 200, drawn_sigma_px)
+        .into_iter()
+        .enumerate()
+    {
+        tracker.track(i as f64 / 30.0, &observations);
+    }
+    let weights = tracker.marker_weights();
+    // Drawn: 25 and 0.0625 times a ring's.
+    assert!(
+        weights.disc > 5.0 && weights.wrist_band < 0.3,
+        "measured {weights:?}"
+    );
 }

@@ -7,7 +7,7 @@ use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use glovetrack_core::detect::Glove;
 use glovetrack_core::layout::Layout;
-use glovetrack_core::model::Proportions;
+use glovetrack_core::model::{MarkerWeights, Proportions};
 use glovetrack_core::{Descriptor, HandGeometry};
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
@@ -160,6 +160,31 @@ pub struct GloveMeasuredView {
     /// A whole ring's detected area over what its paint width and radius
     /// give (the glove's `ring_area_scale`); `null` with too few rings seen.
     pub ring_area_scale: Option<f64>,
+    /// How much each kind of marker weighs in the fit against a ring seen
+    /// whole, measured from the frames' residuals (the glove's
+    /// `marker_weights`); `null` when the tracker does not measure them.
+    pub marker_weights: Option<MarkerWeightsView>,
+}
+
+/// Each kind of marker's weight against a ring seen whole: 1/σ², with σ
+/// its centroid's noise over a whole ring's.
+#[derive(Serialize, ToSchema)]
+pub struct MarkerWeightsView {
+    pub disc: f64,
+    pub mostly_hidden_ring: f64,
+    pub cap: f64,
+    pub wrist_band: f64,
+}
+
+impl From<MarkerWeights> for MarkerWeightsView {
+    fn from(w: MarkerWeights) -> Self {
+        MarkerWeightsView {
+            disc: w.disc,
+            mostly_hidden_ring: w.mostly_hidden_ring,
+            cap: w.cap,
+            wrist_band: w.wrist_band,
+        }
+    }
 }
 
 /// Show the session's glove with its dimensions as measured.
@@ -178,13 +203,14 @@ pub async fn get_session_glove(
         Glove::from_spec(&s.settings.glove).map_err(|e| ApiError::Internal(e.to_string()))?;
     Ok(Json(match s.glove_measurement() {
         Some(m) => GloveView {
-            glove: glove.with_measured(&m.surface, &m.sizes),
+            glove: glove.with_measured(&m.surface, &m.sizes, m.marker_weights.as_ref()),
             measured: Some(GloveMeasuredView {
                 keyframes: m.keyframes,
                 palm_half_thickness_change: m.factors[0],
                 tube_radius_factor: m.factors[1].exp(),
                 cap_length_factor: m.factors[2].exp(),
                 ring_area_scale: m.ring_area_scale,
+                marker_weights: m.marker_weights.map(MarkerWeightsView::from),
             }),
         },
         None => GloveView {
