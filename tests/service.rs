@@ -1907,6 +1907,86 @@ async fn a_multipart_upload_runs_with_marker_and_image_frames() {
     app.shutdown().await;
 }
 
+/// Runs the binary; its stdout, after asserting it succeeded.
+fn run_glovetrack(args: &[&str]) -> Vec<u8> {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_glovetrack"))
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out.stdout
+}
+
+fn joints_of(descriptors: &[u8]) -> Vec<Value> {
+    String::from_utf8_lossy(descriptors)
+        .lines()
+        .map(|l| serde_json::from_str::<Value>(l).unwrap()["joints"].clone())
+        .collect()
+}
+
+#[tokio::test]
+async fn a_steadied_image_job_measures_the_glove_first_as_track_does() {
+    use base64::Engine;
+    let app = spawn_app().await;
+    let dir = tempfile::tempdir().unwrap();
+    let path = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    // Discs 0.02 hand lengths proud, the tracker told the flat file.
+    let mut sewn: Value = serde_json::from_str(include_str!("../gloves/unique.json")).unwrap();
+    sewn["surface"]["disc_height"] = json!(0.02);
+    std::fs::write(path("sewn.json"), sewn.to_string()).unwrap();
+    run_glovetrack(&[
+        "synth",
+        "--frames",
+        "120",
+        "--seed",
+        "1103",
+        "--images",
+        &path("frames"),
+        "--glove-file",
+        &path("sewn.json"),
+        "-o",
+        &path("recording.json"),
+    ]);
+    let mut recording: Value =
+        serde_json::from_str(&std::fs::read_to_string(path("recording.json")).unwrap()).unwrap();
+    recording["glove"] = json!("unique");
+    std::fs::write(path("nominal.json"), recording.to_string()).unwrap();
+    let from_track = joints_of(&run_glovetrack(&["track", &path("nominal.json")]));
+    std::fs::write(path("flat.json"), r#"{"glove":{"learn":false}}"#).unwrap();
+    let unmeasured = joints_of(&run_glovetrack(&[
+        "track",
+        "--config",
+        &path("flat.json"),
+        &path("nominal.json"),
+    ]));
+    assert_ne!(
+        from_track, unmeasured,
+        "measuring the glove changed nothing"
+    );
+
+    // The same frames uploaded inline.
+    for frame in recording["frames"].as_array_mut().unwrap() {
+        let file = frame.as_object_mut().unwrap().remove("image").unwrap();
+        let bytes = std::fs::read(dir.path().join(file.as_str().unwrap())).unwrap();
+        frame["image_base64"] = json!(base64::engine::general_purpose::STANDARD.encode(bytes));
+    }
+    let from_job: Vec<Value> = job_descriptors(&app, &recording.to_string(), "")
+        .await
+        .into_iter()
+        .map(|d| d["joints"].clone())
+        .collect();
+    assert_eq!(from_job.len(), 120);
+    assert!(
+        from_job == from_track,
+        "the job's joints differ from track's"
+    );
+    app.shutdown().await;
+}
+
 #[tokio::test]
 async fn a_full_job_table_makes_room_by_forgetting_the_oldest_finished_job() {
     let app = spawn_app_with(|c| c.max_jobs = 1).await;
