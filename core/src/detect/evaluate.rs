@@ -128,3 +128,62 @@ pub fn score_frame(
         by_kind,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sequence::Marker;
+
+    fn truth(joint: Joint, area: u32, at: [f64; 2]) -> MarkerTruth {
+        MarkerTruth {
+            joint,
+            area,
+            centroid: Some(at),
+            projected: at,
+        }
+    }
+
+    fn candidate(joint: Joint, at: [f64; 2]) -> Candidate {
+        Candidate {
+            marker: Marker {
+                joint: Some(joint),
+                finger: None,
+                x: at[0],
+                y: at[1],
+                score: None,
+            },
+            area: 30,
+        }
+    }
+
+    #[test]
+    fn recall_is_counted_by_the_kind_of_marker_seen() {
+        let truths = [
+            truth(Joint::Wrist, 200, [100.0, 100.0]),
+            truth(Joint::IndexMcp, 80, [200.0, 100.0]),
+            truth(Joint::IndexPip, 40, [200.0, 150.0]),
+            truth(Joint::IndexTip, 30, [200.0, 220.0]),
+            truth(Joint::MiddleTip, 30, [260.0, 220.0]),
+            // Too small to count toward recall.
+            truth(Joint::MiddlePip, 5, [260.0, 150.0]),
+        ];
+        let candidates = [
+            candidate(Joint::Wrist, [101.0, 99.0]),
+            candidate(Joint::IndexPip, [201.0, 151.0]),
+            candidate(Joint::IndexTip, [200.0, 221.0]),
+            // The right label far from its marker, and a wrong label on one.
+            candidate(Joint::IndexMcp, [400.0, 400.0]),
+            candidate(Joint::RingTip, [260.0, 220.0]),
+        ];
+        let score = score_frame(&candidates, &truths, 20);
+        let k = score.by_kind;
+        assert_eq!(
+            (k.wrist, k.disc, k.ring, k.cap),
+            ([1, 1], [1, 0], [1, 1], [2, 1])
+        );
+        assert_eq!((score.visible, score.found, score.wrong), (5, 3, 2));
+        let mut total = score;
+        total.add(&score);
+        assert_eq!((total.by_kind.cap, total.frames), ([4, 2], 2));
+    }
+}
