@@ -2505,6 +2505,24 @@ async fn a_job_past_its_limits_is_refused_or_failed_and_its_file_goes_with_it() 
 }
 
 #[tokio::test]
+async fn a_smoothed_job_leaves_only_its_results_when_it_is_done() {
+    let dir = tempfile::tempdir().unwrap();
+    let folder = dir.path().to_path_buf();
+    let app = spawn_app_with(move |c| c.job_dir = Some(folder)).await;
+    let frames: Vec<Value> = (0..60).map(|i| frame(i as f64 / 30.0)).collect();
+    let body = json!({"camera": Camera::vga(), "frames": frames}).to_string();
+    let descriptors = job_descriptors(&app, &body, "?smooth=true").await;
+    assert_eq!(descriptors.len(), 60);
+    // Its two passes and the combined frames were held in files of their own.
+    let names: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(names.len(), 1, "{names:?}");
+    app.shutdown().await;
+}
+
+#[tokio::test]
 async fn no_client_takes_more_than_its_share_of_sessions_streams_and_jobs() {
     let dir = tempfile::tempdir().unwrap();
     let tokens = dir.path().join("tokens");

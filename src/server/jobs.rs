@@ -15,8 +15,7 @@ use std::time::{Duration, Instant};
 use axum::body::Body;
 use glovetrack_core::layout::{Layout, RecordingWriter};
 use glovetrack_core::track::{
-    PassFrame, Smoothing, SteadyFrame, combine_passes, reversed_time, steady_frame, steady_poses,
-    steady_recording,
+    PassFrame, Smoothing, SteadyFrame, combine_frame, reversed_time, steady_frame, steady_poses,
 };
 use glovetrack_core::{Camera, Descriptor, HandGeometry, Observation, Tracker};
 use serde::Serialize;
@@ -275,9 +274,12 @@ struct Run {
     held: Option<Held>,
 }
 
+/// A smoothed job's two passes while it runs, each in a file beside the
+/// results: a long recording's passes are not held in memory.
 struct Passes {
-    ahead: Vec<PassFrame>,
-    behind: Vec<PassFrame>,
+    ahead: Spool<PassFrame>,
+    /// In the order fitted: the last frame first.
+    behind: Spool<PassFrame>,
 }
 
 impl Run {
@@ -334,7 +336,7 @@ impl Run {
             &self.frames[index].1,
             FrameSource::Job,
         )?;
-        pass.push(PassFrame::after(&self.tracker, d));
+        pass.push(&PassFrame::after(&self.tracker, d))?;
         Ok(None)
     }
 
@@ -344,11 +346,24 @@ impl Run {
         &mut self,
         mut emit: impl FnMut(&Descriptor) -> Result<(), ApiError>,
     ) -> Result<(), ApiError> {
-        if let Some(Passes { ahead, mut behind }) = self.passes.take() {
-            behind.reverse();
-            let mut descriptors = combine_passes(&self.tracker, ahead, behind, &self.frames);
-            steady_recording(&self.tracker, &mut descriptors, &self.frames);
-            return descriptors.iter().try_for_each(emit);
+        if let Some(Passes {
+            mut ahead,
+            mut behind,
+        }) = self.passes.take()
+        {
+            // Combined frame by frame, then steadied as a steadied job is.
+            let held = self
+                .held
+                .insert(Held::new(ahead.path.with_extension("held.jsonl"))?);
+            let n = self.frames.len();
+            let mut ahead = ahead.read_all()?;
+            for k in 0..n {
+                let a = ahead
+                    .next()
+                    .ok_or_else(|| spool_error("a frame is missing"))??;
+                let b = behind.read_at(n - 1 - k)?;
+                held.push(&combine_frame(&self.tracker, a, b, &self.frames[k].1))?;
+            }
         }
         let Some(mut held) = self.held.take() else {
             return Ok(());
@@ -370,44 +385,96 @@ impl Run {
 /// a file beside the results, so a long recording is not held in memory.
 struct Held {
     steady: Vec<SteadyFrame>,
-    file: BufWriter<File>,
-    path: PathBuf,
+    spool: Spool<Descriptor>,
 }
 
 impl Held {
     fn new(path: PathBuf) -> Result<Held, ApiError> {
         Ok(Held {
-            file: create_results(&path)?,
+            spool: Spool::new(path)?,
             steady: Vec::new(),
-            path,
         })
     }
 
     fn push(&mut self, d: &Descriptor) -> Result<(), ApiError> {
         self.steady.push(SteadyFrame::of(d));
-        serde_json::to_writer(&mut self.file, d)
-            .map_err(|e| ApiError::Internal(format!("held descriptors: {e}")))?;
-        self.file
-            .write_all(b"\n")
-            .map_err(|e| ApiError::Internal(format!("held descriptors: {e}")))
+        self.spool.push(d)
     }
 
     /// The descriptors in order; the file goes when `self` does.
     fn read_back(
         &mut self,
     ) -> Result<impl Iterator<Item = Result<Descriptor, ApiError>> + use<>, ApiError> {
-        let fail = |e: std::io::Error| ApiError::Internal(format!("held descriptors: {e}"));
-        self.file.flush().map_err(fail)?;
-        let reader = File::open(&self.path).map_err(fail)?;
-        Ok(BufReader::new(reader).lines().map(move |line| {
-            let line = line.map_err(fail)?;
-            serde_json::from_str(&line)
-                .map_err(|e| ApiError::Internal(format!("held descriptors: {e}")))
-        }))
+        self.spool.read_all()
     }
 }
 
-impl Drop for Held {
+fn spool_error(e: impl std::fmt::Display) -> ApiError {
+    ApiError::Internal(format!("job spool: {e}"))
+}
+
+/// Values of one kind written a JSON line each to a file of a job's own,
+/// read back in order or one by one: where each line begins is kept (8
+/// bytes a frame). The file goes when the spool does.
+struct Spool<T> {
+    file: BufWriter<File>,
+    path: PathBuf,
+    offsets: Vec<u64>,
+    written: u64,
+    reader: Option<BufReader<File>>,
+    kind: std::marker::PhantomData<T>,
+}
+
+impl<T: Serialize + serde::de::DeserializeOwned> Spool<T> {
+    fn new(path: PathBuf) -> Result<Spool<T>, ApiError> {
+        Ok(Spool {
+            file: create_results(&path)?,
+            path,
+            offsets: Vec::new(),
+            written: 0,
+            reader: None,
+            kind: std::marker::PhantomData,
+        })
+    }
+
+    fn push(&mut self, value: &T) -> Result<(), ApiError> {
+        let mut line = serde_json::to_vec(value).map_err(spool_error)?;
+        line.push(b'\n');
+        self.file.write_all(&line).map_err(spool_error)?;
+        self.offsets.push(self.written);
+        self.written += line.len() as u64;
+        Ok(())
+    }
+
+    /// Every value in the order written.
+    fn read_all(&mut self) -> Result<impl Iterator<Item = Result<T, ApiError>> + use<T>, ApiError> {
+        self.file.flush().map_err(spool_error)?;
+        let reader = File::open(&self.path).map_err(spool_error)?;
+        Ok(BufReader::new(reader)
+            .lines()
+            .map(|line| serde_json::from_str(&line.map_err(spool_error)?).map_err(spool_error)))
+    }
+
+    /// The `k`-th value written.
+    fn read_at(&mut self, k: usize) -> Result<T, ApiError> {
+        use std::io::{Seek, SeekFrom};
+        let offset = *self
+            .offsets
+            .get(k)
+            .ok_or_else(|| spool_error("no such line"))?;
+        if self.reader.is_none() {
+            self.file.flush().map_err(spool_error)?;
+            self.reader = Some(BufReader::new(File::open(&self.path).map_err(spool_error)?));
+        }
+        let reader = self.reader.as_mut().unwrap_or_else(|| unreachable!());
+        reader.seek(SeekFrom::Start(offset)).map_err(spool_error)?;
+        let mut line = String::new();
+        reader.read_line(&mut line).map_err(spool_error)?;
+        serde_json::from_str(&line).map_err(spool_error)
+    }
+}
+
+impl<T> Drop for Spool<T> {
     fn drop(&mut self) {
         let _ = std::fs::remove_file(&self.path);
     }
@@ -667,10 +734,21 @@ impl JobRegistry {
         };
         let run = Run {
             tracker: input.tracker,
-            passes: (input.smoothing == Smoothing::Passes).then(|| Passes {
-                ahead: Vec::with_capacity(input.frames.len()),
-                behind: Vec::with_capacity(input.frames.len()),
-            }),
+            passes: (input.smoothing == Smoothing::Passes)
+                .then(|| -> Result<Passes, ApiError> {
+                    let spool = |pass: &str| {
+                        Spool::new(
+                            self.limits
+                                .dir
+                                .join(format!("glovetrack-job-{id}.{pass}.jsonl")),
+                        )
+                    };
+                    Ok(Passes {
+                        ahead: spool("ahead")?,
+                        behind: spool("behind")?,
+                    })
+                })
+                .transpose()?,
             held: (input.smoothing == Smoothing::Steadied)
                 .then(|| {
                     Held::new(

@@ -18,8 +18,8 @@ pub use noise::MarkerErrors;
 pub use predict::Motion;
 pub use proportions::GloveMeasurement;
 pub use smooth::{
-    PassFrame, Smoothing, SteadyFrame, combine_passes, reversed_time, steady_frame, steady_poses,
-    steady_recording, track_recording, track_recording_and_hand, track_smoothed,
+    PassFrame, Smoothing, SteadyFrame, combine_frame, combine_passes, reversed_time, steady_frame,
+    steady_poses, steady_recording, track_recording, track_recording_and_hand, track_smoothed,
 };
 pub use start::START_SHAPES;
 

@@ -11,6 +11,7 @@
 //! Streaming clients cannot wait for the future, so sessions stay causal.
 
 use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
 
 use super::correspondence::MIN_PALM_ANCHORS;
 use super::{DepthSmoothingConfig, Tracker};
@@ -281,7 +282,7 @@ pub fn reversed_time(last_t: f64, t: f64) -> f64 {
 
 /// One frame of one pass: its descriptor and how many frames the pass had
 /// tracked before it.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct PassFrame {
     pub descriptor: Descriptor,
     pub age: u64,
@@ -310,12 +311,13 @@ pub fn combine_passes(
         .into_iter()
         .zip(behind)
         .zip(frames)
-        .map(|((a, b), (_, observations))| combine(setup, a, b, observations))
+        .map(|((a, b), (_, observations))| combine_frame(setup, a, b, observations))
         .collect()
 }
 
-/// One frame from its two passes: their mean when they agree, else the better.
-fn combine(
+/// One frame from its two passes (see [`combine_passes`]): their mean when
+/// they agree, else the better.
+pub fn combine_frame(
     setup: &Tracker,
     PassFrame {
         descriptor: ahead,
