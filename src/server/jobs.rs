@@ -6,7 +6,7 @@
 
 use std::collections::HashMap;
 use std::fs::File;
-use std::io::{BufRead, BufReader, BufWriter, Write};
+use std::io::{BufRead, BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -413,9 +413,11 @@ fn spool_error(e: impl std::fmt::Display) -> ApiError {
     ApiError::Internal(format!("job spool: {e}"))
 }
 
-/// Values of one kind written a JSON line each to a file of a job's own,
-/// read back in order or one by one: where each line begins is kept (8
-/// bytes a frame). The file goes when the spool does.
+/// Values of one kind written to a file of a job's own, read back in
+/// order or one by one: where each record begins is kept (8 bytes a
+/// value). Records are MessagePack with field names, a length before each:
+/// a descriptor as a JSON line cost about five times the time to write and
+/// read back. The file goes when the spool does.
 struct Spool<T> {
     file: BufWriter<File>,
     path: PathBuf,
@@ -438,21 +440,27 @@ impl<T: Serialize + serde::de::DeserializeOwned> Spool<T> {
     }
 
     fn push(&mut self, value: &T) -> Result<(), ApiError> {
-        let mut line = serde_json::to_vec(value).map_err(spool_error)?;
-        line.push(b'\n');
-        self.file.write_all(&line).map_err(spool_error)?;
+        let record = rmp_serde::to_vec_named(value).map_err(spool_error)?;
+        let length = u32::try_from(record.len()).map_err(spool_error)?;
+        self.file
+            .write_all(&length.to_le_bytes())
+            .and_then(|()| self.file.write_all(&record))
+            .map_err(spool_error)?;
         self.offsets.push(self.written);
-        self.written += line.len() as u64;
+        self.written += 4 + record.len() as u64;
         Ok(())
+    }
+
+    /// A reader of the records from the start.
+    fn open(&mut self) -> Result<BufReader<File>, ApiError> {
+        self.file.flush().map_err(spool_error)?;
+        Ok(BufReader::new(File::open(&self.path).map_err(spool_error)?))
     }
 
     /// Every value in the order written.
     fn read_all(&mut self) -> Result<impl Iterator<Item = Result<T, ApiError>> + use<T>, ApiError> {
-        self.file.flush().map_err(spool_error)?;
-        let reader = File::open(&self.path).map_err(spool_error)?;
-        Ok(BufReader::new(reader)
-            .lines()
-            .map(|line| serde_json::from_str(&line.map_err(spool_error)?).map_err(spool_error)))
+        let mut reader = self.open()?;
+        Ok((0..self.offsets.len()).map(move |_| read_record(&mut reader)))
     }
 
     /// The `k`-th value written.
@@ -461,17 +469,22 @@ impl<T: Serialize + serde::de::DeserializeOwned> Spool<T> {
         let offset = *self
             .offsets
             .get(k)
-            .ok_or_else(|| spool_error("no such line"))?;
+            .ok_or_else(|| spool_error("no such record"))?;
         if self.reader.is_none() {
-            self.file.flush().map_err(spool_error)?;
-            self.reader = Some(BufReader::new(File::open(&self.path).map_err(spool_error)?));
+            self.reader = Some(self.open()?);
         }
         let reader = self.reader.as_mut().unwrap_or_else(|| unreachable!());
         reader.seek(SeekFrom::Start(offset)).map_err(spool_error)?;
-        let mut line = String::new();
-        reader.read_line(&mut line).map_err(spool_error)?;
-        serde_json::from_str(&line).map_err(spool_error)
+        read_record(reader)
     }
+}
+
+fn read_record<T: serde::de::DeserializeOwned>(reader: &mut impl Read) -> Result<T, ApiError> {
+    let mut length = [0; 4];
+    reader.read_exact(&mut length).map_err(spool_error)?;
+    let mut record = vec![0; u32::from_le_bytes(length) as usize];
+    reader.read_exact(&mut record).map_err(spool_error)?;
+    rmp_serde::from_slice(&record).map_err(spool_error)
 }
 
 impl<T> Drop for Spool<T> {
