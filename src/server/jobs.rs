@@ -261,7 +261,11 @@ impl Job {
 /// The state a job carries from one step to the next.
 struct Run {
     tracker: Tracker,
-    frames: Vec<(f64, Vec<Observation>)>,
+    /// The frames, in a file of the job's own while it waits and runs.
+    frames: Spool<(f64, Vec<Observation>)>,
+    /// How many, and the last one's time.
+    count: usize,
+    last_t: f64,
     /// Frame fits done so far: the pass that measures the glove (steadied
     /// image jobs), the forward pass, then (smoothed) the backward one.
     next: usize,
@@ -284,19 +288,19 @@ struct Passes {
 
 impl Run {
     fn work(&self) -> usize {
-        self.measuring + self.frames.len() * if self.passes.is_some() { 2 } else { 1 }
+        self.measuring + self.count * if self.passes.is_some() { 2 } else { 1 }
     }
 
     /// Fits the next frame of the current pass; a causal job's descriptor
     /// is ready at once and returned.
     fn fit_next(&mut self) -> Result<Option<Descriptor>, ApiError> {
-        let n = self.frames.len();
+        let n = self.count;
         let k = self.next;
         self.next += 1;
         if k < self.measuring {
             // As `track_recording`: the glove measured first, then tracked with.
-            let (t, observations) = &self.frames[k];
-            fit_frame(&mut self.tracker, *t, observations, FrameSource::Job)?;
+            let (t, observations) = self.frames.read_at(k)?;
+            fit_frame(&mut self.tracker, t, &observations, FrameSource::Job)?;
             if k + 1 == self.measuring {
                 self.tracker = self.tracker.fresh();
             }
@@ -304,8 +308,8 @@ impl Run {
         }
         let k = k - self.measuring;
         let Some(passes) = &mut self.passes else {
-            let (t, observations) = &self.frames[k];
-            let d = fit_frame(&mut self.tracker, *t, observations, FrameSource::Job)?;
+            let (t, observations) = self.frames.read_at(k)?;
+            let d = fit_frame(&mut self.tracker, t, &observations, FrameSource::Job)?;
             return Ok(match &mut self.held {
                 Some(held) => {
                     held.push(&d)?;
@@ -319,23 +323,18 @@ impl Run {
             // forward pass learned of the hand (as `track_smoothed`).
             self.tracker = self.tracker.fresh();
         }
-        let (pass, index, t) = if k < n {
-            (&mut passes.ahead, k, self.frames[k].0)
+        let (pass, index) = if k < n {
+            (&mut passes.ahead, k)
         } else {
-            let i = 2 * n - 1 - k;
-            let last_t = self.frames[n - 1].0;
-            (
-                &mut passes.behind,
-                i,
-                reversed_time(last_t, self.frames[i].0),
-            )
+            (&mut passes.behind, 2 * n - 1 - k)
         };
-        let d = fit_frame(
-            &mut self.tracker,
-            t,
-            &self.frames[index].1,
-            FrameSource::Job,
-        )?;
+        let (t, observations) = self.frames.read_at(index)?;
+        let t = if k < n {
+            t
+        } else {
+            reversed_time(self.last_t, t)
+        };
+        let d = fit_frame(&mut self.tracker, t, &observations, FrameSource::Job)?;
         pass.push(&PassFrame::after(&self.tracker, d))?;
         Ok(None)
     }
@@ -354,15 +353,16 @@ impl Run {
             // Combined frame by frame, then steadied as a steadied job is.
             let held = self
                 .held
-                .insert(Held::new(ahead.path.with_extension("held.jsonl"))?);
-            let n = self.frames.len();
+                .insert(Held::new(ahead.path.with_extension("held"))?);
+            let n = self.count;
             let mut ahead = ahead.read_all()?;
+            let mut frames = self.frames.read_all()?;
             for k in 0..n {
-                let a = ahead
-                    .next()
-                    .ok_or_else(|| spool_error("a frame is missing"))??;
+                let missing = || spool_error("a frame is missing");
+                let a = ahead.next().ok_or_else(missing)??;
+                let (_, observations) = frames.next().ok_or_else(missing)??;
                 let b = behind.read_at(n - 1 - k)?;
-                held.push(&combine_frame(&self.tracker, a, b, &self.frames[k].1))?;
+                held.push(&combine_frame(&self.tracker, a, b, &observations))?;
             }
         }
         let Some(mut held) = self.held.take() else {
@@ -373,7 +373,16 @@ impl Run {
         let poses = steady_poses(&self.tracker, &held.steady);
         for (line, pose) in held.read_back()?.zip(&poses) {
             let mut d = line?;
-            steady_frame(&self.tracker, &mut d, pose.as_ref(), &self.frames);
+            let observations = match d.frame {
+                k if (k as usize) < self.count => Some(self.frames.read_at(k as usize)?.1),
+                _ => None,
+            };
+            steady_frame(
+                &self.tracker,
+                &mut d,
+                pose.as_ref(),
+                observations.as_deref(),
+            );
             emit(&d)?;
         }
         Ok(())
@@ -719,8 +728,15 @@ impl JobRegistry {
         share: Option<Share>,
         results: impl FnOnce() -> Result<(Results, Option<PathBuf>), ApiError>,
     ) -> Result<Arc<Job>, ApiError> {
-        let mut jobs = lock(&self.jobs);
         self.check_frames(input.frames.len())?;
+        // Spooled before the job table is locked: other requests need not wait on the disk.
+        let spool_path = |what: &str| self.limits.dir.join(format!("glovetrack-job-{id}.{what}"));
+        let mut frames = Spool::new(spool_path("frames"))?;
+        for frame in &input.frames {
+            frames.push(frame)?;
+        }
+        let times: Vec<f64> = input.frames.iter().map(|(t, _)| *t).collect();
+        let mut jobs = lock(&self.jobs);
         if jobs.len() >= self.limits.max_jobs {
             let oldest_finished = jobs
                 .iter()
@@ -745,42 +761,32 @@ impl JobRegistry {
         } else {
             0
         };
+        drop(input.frames);
         let run = Run {
             tracker: input.tracker,
             passes: (input.smoothing == Smoothing::Passes)
                 .then(|| -> Result<Passes, ApiError> {
-                    let spool = |pass: &str| {
-                        Spool::new(
-                            self.limits
-                                .dir
-                                .join(format!("glovetrack-job-{id}.{pass}.jsonl")),
-                        )
-                    };
                     Ok(Passes {
-                        ahead: spool("ahead")?,
-                        behind: spool("behind")?,
+                        ahead: Spool::new(spool_path("ahead"))?,
+                        behind: Spool::new(spool_path("behind"))?,
                     })
                 })
                 .transpose()?,
             held: (input.smoothing == Smoothing::Steadied)
-                .then(|| {
-                    Held::new(
-                        self.limits
-                            .dir
-                            .join(format!("glovetrack-job-{id}.held.jsonl")),
-                    )
-                })
+                .then(|| Held::new(spool_path("held")))
                 .transpose()?,
             measuring,
-            frames: input.frames,
+            count: times.len(),
+            last_t: times.last().copied().unwrap_or(0.0),
+            frames,
             next: 0,
         };
         let job = Arc::new(Job {
             id: id.clone(),
             camera: run.tracker.camera().clone(),
-            times: run.frames.iter().map(|(t, _)| *t).collect(),
+            times,
             path,
-            frames: run.frames.len(),
+            frames: run.count,
             work: run.work(),
             cancelled: AtomicBool::new(false),
             _share: share,

@@ -106,7 +106,8 @@ pub fn steady_recording(
     let steady: Vec<SteadyFrame> = descriptors.iter().map(SteadyFrame::of).collect();
     let poses = steady_poses(tracker, &steady);
     for (d, pose) in descriptors.iter_mut().zip(&poses) {
-        steady_frame(tracker, d, pose.as_ref(), frames);
+        let observations = frames.get(d.frame as usize).map(|(_, o)| &o[..]);
+        steady_frame(tracker, d, pose.as_ref(), observations);
     }
 }
 
@@ -216,18 +217,19 @@ pub fn steady_poses(tracker: &Tracker, frames: &[SteadyFrame]) -> Vec<Option<Pos
 
 /// Finishes one descriptor of a steadied recording: its pose from
 /// [`steady_poses`] if it has one (its velocities stay the tracker's),
-/// then its RMS measured again against its frame's candidates.
+/// then its RMS measured again against its frame's candidates
+/// (`observations`; `None` leaves the RMS).
 pub fn steady_frame(
     tracker: &Tracker,
     d: &mut Descriptor,
     pose: Option<&Pose>,
-    frames: &[(f64, Vec<Observation>)],
+    observations: Option<&[Observation]>,
 ) {
     if let Some(pose) = pose {
         d.set_pose(tracker.hand(), tracker.camera(), pose);
     }
     if d.status != Status::Lost
-        && let Some((_, observations)) = frames.get(d.frame as usize)
+        && let Some(observations) = observations
     {
         let markers = tracker.project_all(&d.params.to_pose());
         d.quality.rms_px = rms_to_nearest(&d.used, &markers, observations);
