@@ -95,13 +95,28 @@ pub async fn create_sequence_job(
         )));
     };
     app.jobs.check_frames(sequence.frames.len())?;
-    let input = job_input(sequence, &parts, &app, options.smoothing()?)?;
+    let smoothing = options.smoothing()?;
+    // Decoding and detecting a whole upload's images, and spooling its
+    // frames, would stall the runtime's threads and every stream on them.
+    let prepared = app.clone();
+    let input =
+        tokio::task::spawn_blocking(move || job_input(sequence, &parts, &prepared, smoothing))
+            .await
+            .map_err(intake_failed)??;
     let id = match &app.queue {
         // Any replica's workers may take it.
         Some(queue) => queue.submit(&input, &client).await?,
         None => {
             let share = app.shares.jobs.take(&client)?;
-            app.jobs.start(input, &app.pool, share)?.id.clone()
+            let started = app.clone();
+            tokio::task::spawn_blocking(move || {
+                started
+                    .jobs
+                    .start(input, &started.pool, share)
+                    .map(|job| job.id.clone())
+            })
+            .await
+            .map_err(intake_failed)??
         }
     };
     let location = format!("/v1/jobs/{id}");
@@ -151,6 +166,10 @@ fn multipart_error(e: axum::extract::multipart::MultipartError) -> ApiError {
 
 /// Validates a sequence and turns every frame into tracker input; image
 /// frames go through the detector hook.
+fn intake_failed(e: tokio::task::JoinError) -> ApiError {
+    ApiError::Internal(format!("job intake: {e}"))
+}
+
 fn job_input(
     mut sequence: Sequence,
     parts: &HashMap<String, Vec<u8>>,
