@@ -1758,18 +1758,7 @@ async fn each_job_mode_gives_the_joints_of_the_same_track_mode() {
     let app = spawn_app().await;
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("noisy.json");
-    let run = |args: &[&str]| {
-        let out = std::process::Command::new(env!("CARGO_BIN_EXE_glovetrack"))
-            .args(args)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        out.stdout
-    };
+    let run = run_glovetrack;
     let p = path.to_str().unwrap();
     run(&[
         "synth", "--frames", "40", "--noise", "2", "--seed", "5", "-o", p,
