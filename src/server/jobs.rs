@@ -432,7 +432,8 @@ struct Spool<T> {
     path: PathBuf,
     offsets: Vec<u64>,
     written: u64,
-    reader: Option<BufReader<File>>,
+    /// The reader of [`Spool::read_at`], and the record it stands at.
+    reader: Option<(BufReader<File>, usize)>,
     kind: std::marker::PhantomData<T>,
 }
 
@@ -480,10 +481,14 @@ impl<T: Serialize + serde::de::DeserializeOwned> Spool<T> {
             .get(k)
             .ok_or_else(|| spool_error("no such record"))?;
         if self.reader.is_none() {
-            self.reader = Some(self.open()?);
+            self.reader = Some((self.open()?, 0));
         }
-        let reader = self.reader.as_mut().unwrap_or_else(|| unreachable!());
-        reader.seek(SeekFrom::Start(offset)).map_err(spool_error)?;
+        let (reader, at) = self.reader.as_mut().unwrap_or_else(|| unreachable!());
+        // A seek drops the read buffer: reading on is cheaper where it can.
+        if *at != k {
+            reader.seek(SeekFrom::Start(offset)).map_err(spool_error)?;
+        }
+        *at = k + 1;
         read_record(reader)
     }
 }
@@ -729,8 +734,15 @@ impl JobRegistry {
         results: impl FnOnce() -> Result<(Results, Option<PathBuf>), ApiError>,
     ) -> Result<Arc<Job>, ApiError> {
         self.check_frames(input.frames.len())?;
-        // Spooled before the job table is locked: other requests need not wait on the disk.
-        let spool_path = |what: &str| self.limits.dir.join(format!("glovetrack-job-{id}.{what}"));
+        // Spooled before the job table is locked: other requests need not
+        // wait on the disk. Named for this run: a job taken again after its
+        // worker died may run where that worker's files were left.
+        let run_id = uuid::Uuid::new_v4().simple().to_string();
+        let spool_path = |what: &str| {
+            self.limits
+                .dir
+                .join(format!("glovetrack-job-{id}-{run_id}.{what}"))
+        };
         let mut frames = Spool::new(spool_path("frames"))?;
         for frame in &input.frames {
             frames.push(frame)?;
