@@ -592,6 +592,39 @@ mod tests {
     }
 
     #[test]
+    fn measured_marker_weights_are_kept_and_ones_out_of_range_refused() {
+        let weights = MarkerWeights {
+            disc: 5.0,
+            mostly_hidden_ring: 0.01,
+            cap: 2.0,
+            wrist_band: 0.04,
+        };
+        with(|g| g.marker_weights = Some(weights)).unwrap();
+        let measured = Glove::unique().with_measured(
+            &GloveSurface::default(),
+            &Glove::unique().marker_sizes(),
+            Some(&weights),
+        );
+        let text = serde_json::to_string(&measured).unwrap();
+        assert_eq!(
+            Glove::from_json(&text).unwrap().marker_weights,
+            Some(weights)
+        );
+        let hand = HandGeometry::default();
+        assert_eq!(measured.marker_model(&hand, true).weights(), Some(&weights));
+        for bad in [0.0, -1.0, f64::NAN, 1e4] {
+            let e = with(|g| {
+                g.marker_weights = Some(MarkerWeights {
+                    wrist_band: bad,
+                    ..weights
+                })
+            })
+            .unwrap_err();
+            assert!(e.to_string().contains("marker_weights.wrist_band"), "{e}");
+        }
+    }
+
+    #[test]
     fn bad_gloves_are_rejected_with_the_colour_named() {
         let e = with(|g| g.palette[2].rgb = g.palette[1].rgb).unwrap_err();
         assert!(matches!(e, GloveError::DuplicateColour(..)), "{e}");
