@@ -2512,6 +2512,54 @@ async fn a_smoothed_job_leaves_only_its_results_when_it_is_done() {
 }
 
 #[tokio::test]
+async fn an_upload_past_the_concurrent_limit_waits_its_turn_then_is_told_to_retry() {
+    let app = spawn_app_with(|c| {
+        c.max_concurrent_uploads = 1;
+        c.upload_wait_ms = 300;
+    })
+    .await;
+    let frames: Vec<Value> = (0..20).map(|i| frame(i as f64 / 30.0)).collect();
+    let body = json!({"camera": Camera::vga(), "frames": frames}).to_string();
+    let (first_half, second_half) = body.split_at(body.len() / 2);
+    let (first_half, second_half) = (first_half.to_string(), second_half.to_string());
+    // An upload whose body stops halfway until told to go on.
+    let (go_on, wait) = oneshot::channel::<()>();
+    let chunks = futures_util::stream::once(async move { Ok::<_, std::io::Error>(first_half) })
+        .chain(futures_util::stream::once(async move {
+            let _ = wait.await;
+            Ok(second_half)
+        }));
+    let slow = app
+        .http
+        .post(app.url("/v1/sequences?causal=true"))
+        .header("content-type", "application/json")
+        .body(reqwest::Body::wrap_stream(chunks))
+        .send();
+    let slow = tokio::spawn(slow);
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let busy = app
+        .http
+        .post(app.url("/v1/sequences?causal=true"))
+        .header("content-type", "application/json")
+        .body(body.clone())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(busy.headers().get("retry-after").unwrap(), "1");
+    assert_problem(busy, 503, "uploads are being read").await;
+    // One that comes while the place is taken gets it once it is free.
+    let waiting = app.start_job(&body, "?causal=true");
+    let go_on = async move {
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        go_on.send(()).unwrap();
+    };
+    let (_, job) = tokio::join!(go_on, waiting);
+    assert!(!job.is_empty());
+    assert_eq!(slow.await.unwrap().unwrap().status(), 202);
+    app.shutdown().await;
+}
+
+#[tokio::test]
 async fn no_client_takes_more_than_its_share_of_sessions_streams_and_jobs() {
     let dir = tempfile::tempdir().unwrap();
     let tokens = dir.path().join("tokens");

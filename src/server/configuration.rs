@@ -122,6 +122,15 @@ pub struct ServerConfig {
     /// Most open WebSocket streams; one more answers 503 with Retry-After.
     #[arg(long, env = "GLOVETRACK_MAX_STREAMS", default_value_t = 1024)]
     pub max_streams: usize,
+    /// Most sequence uploads read and prepared at once. Each holds its body
+    /// and parsed frames (up to about twice `--upload-body-limit`) until its
+    /// frames are spooled; one more waits, its body unread, for
+    /// `--upload-wait-ms`, then answers 503 with Retry-After.
+    #[arg(long, env = "GLOVETRACK_MAX_CONCURRENT_UPLOADS", default_value_t = 4)]
+    pub max_concurrent_uploads: usize,
+    /// Longest wait of an upload for its turn (see `--max-concurrent-uploads`).
+    #[arg(long, env = "GLOVETRACK_UPLOAD_WAIT_MS", default_value_t = 5_000)]
+    pub upload_wait_ms: u64,
     /// Most open connections from one address; further ones are closed at once.
     #[arg(
         long,

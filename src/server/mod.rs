@@ -72,6 +72,8 @@ pub struct App {
     pub tasks: TaskTracker,
     /// One permit per stream that may still open.
     pub stream_slots: Arc<Semaphore>,
+    /// One permit per sequence upload that may be read and prepared now.
+    pub upload_slots: Arc<Semaphore>,
     /// What each client holds of the sessions, streams and jobs.
     pub shares: ClientShares,
 }
@@ -131,6 +133,7 @@ impl App {
             shutdown: CancellationToken::new(),
             tasks: TaskTracker::new(),
             stream_slots: Arc::new(Semaphore::new(config.max_streams)),
+            upload_slots: Arc::new(Semaphore::new(config.max_concurrent_uploads)),
             shares: ClientShares {
                 sessions: Shares::new(
                     "sessions",

@@ -73,7 +73,7 @@ impl SequenceOptions {
         (status = 422, description = "Invalid values", body = Problem, content_type = "application/problem+json"),
         (status = 429, description = "This client holds its share of jobs", body = Problem, content_type = "application/problem+json",
             headers(("Retry-After" = u32, description = "Seconds to wait"))),
-        (status = 503, description = "Job table or fitting queue full", body = Problem, content_type = "application/problem+json",
+        (status = 503, description = "Job table, fitting queue or upload places full", body = Problem, content_type = "application/problem+json",
             headers(("Retry-After" = u32, description = "Seconds to wait")))))]
 pub async fn create_sequence_job(
     State(app): State<AppState>,
@@ -81,6 +81,19 @@ pub async fn create_sequence_job(
     Query(options): Query<SequenceOptions>,
     request: Request,
 ) -> Result<impl IntoResponse, ApiError> {
+    // Held until the frames are spooled: bodies and parsed frames are what
+    // an upload costs in memory. A body waiting its turn stays unread.
+    let wait = std::time::Duration::from_millis(app.config.upload_wait_ms);
+    let busy = || {
+        ApiError::Unavailable(format!(
+            "{} uploads are being read; try again shortly (--max-concurrent-uploads)",
+            app.config.max_concurrent_uploads
+        ))
+    };
+    let _upload = tokio::time::timeout(wait, app.upload_slots.acquire())
+        .await
+        .map_err(|_| busy())?
+        .map_err(|_| busy())?;
     let media = media_type(request.headers());
     let (sequence, parts) = if is_json(request.headers()) {
         (
