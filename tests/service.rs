@@ -140,6 +140,12 @@ fn frame(t: f64) -> Value {
     serde_json::to_value(synthetic_frame(t)).unwrap()
 }
 
+/// A sequence of `n` of the demo's frames at 30 Hz, for a VGA camera.
+fn sequence_of(n: usize) -> Value {
+    let frames: Vec<Value> = (0..n).map(|i| frame(i as f64 / 30.0)).collect();
+    json!({"camera": Camera::vga(), "frames": frames})
+}
+
 /// The next text message as JSON (pings are skipped); panics on anything else.
 async fn next_json(ws: &mut Ws) -> Value {
     loop {
@@ -1508,8 +1514,7 @@ async fn rest_overload_answers_429_with_retry_after() {
     })
     .await;
     // A long job keeps the only worker busy between the session's frames.
-    let frames: Vec<Value> = (0..3000).map(|i| frame(i as f64 / 30.0)).collect();
-    let sequence = json!({"camera": Camera::vga(), "frames": frames});
+    let sequence = sequence_of(3000);
     let r = app
         .http
         .post(app.url("/v1/sequences"))
@@ -1620,8 +1625,7 @@ async fn wait_for_job(app: &TestApp, job: &str) -> Value {
 #[tokio::test]
 async fn a_job_a_stream_the_command_line_and_direct_tracking_give_identical_joints() {
     let app = spawn_app().await;
-    let frames: Vec<Value> = (0..30).map(|i| frame(i as f64 / 30.0)).collect();
-    let sequence = json!({"camera": Camera::vga(), "frames": frames});
+    let sequence = sequence_of(30);
     let r = app
         .http
         .post(app.url("/v1/sequences?causal=true"))
@@ -1821,8 +1825,7 @@ async fn each_job_mode_gives_the_joints_of_the_same_track_mode() {
 #[tokio::test]
 async fn a_multipart_upload_runs_with_marker_and_image_frames() {
     let app = spawn_app().await;
-    let frames: Vec<Value> = (0..5).map(|i| frame(i as f64 / 30.0)).collect();
-    let sequence = json!({"camera": Camera::vga(), "frames": frames});
+    let sequence = sequence_of(5);
     let form = reqwest::multipart::Form::new().text("sequence", sequence.to_string());
     let r = app
         .http
@@ -2296,8 +2299,7 @@ async fn a_session_answers_in_its_layout_and_a_request_may_ask_for_another() {
 #[tokio::test]
 async fn a_finished_job_downloads_in_every_layout() {
     let app = spawn_app().await;
-    let frames: Vec<Value> = (0..12).map(|i| frame(i as f64 / 30.0)).collect();
-    let sequence = json!({"camera": Camera::vga(), "frames": frames}).to_string();
+    let sequence = sequence_of(12).to_string();
     let native = job_descriptors(&app, &sequence, "?causal=true").await;
     assert_eq!(native.len(), 12);
     let job = app.start_job(&sequence, "?causal=true").await;
@@ -2450,8 +2452,7 @@ async fn a_job_past_its_limits_is_refused_or_failed_and_its_file_goes_with_it() 
     })
     .await;
     let upload = |frames: usize| {
-        let frames: Vec<Value> = (0..frames).map(|i| frame(i as f64 / 30.0)).collect();
-        let body = json!({"camera": Camera::vga(), "frames": frames}).to_string();
+        let body = sequence_of(frames).to_string();
         let request = app
             .http
             .post(app.url("/v1/sequences?causal=true"))
@@ -2498,8 +2499,7 @@ async fn a_smoothed_job_leaves_only_its_results_when_it_is_done() {
     let dir = tempfile::tempdir().unwrap();
     let folder = dir.path().to_path_buf();
     let app = spawn_app_with(move |c| c.job_dir = Some(folder)).await;
-    let frames: Vec<Value> = (0..60).map(|i| frame(i as f64 / 30.0)).collect();
-    let body = json!({"camera": Camera::vga(), "frames": frames}).to_string();
+    let body = sequence_of(60).to_string();
     let descriptors = job_descriptors(&app, &body, "?smooth=true").await;
     assert_eq!(descriptors.len(), 60);
     // Its two passes and the combined frames were held in files of their own.
@@ -2518,8 +2518,7 @@ async fn an_upload_past_the_concurrent_limit_waits_its_turn_then_is_told_to_retr
         c.upload_wait_ms = 300;
     })
     .await;
-    let frames: Vec<Value> = (0..20).map(|i| frame(i as f64 / 30.0)).collect();
-    let body = json!({"camera": Camera::vga(), "frames": frames}).to_string();
+    let body = sequence_of(20).to_string();
     let (first_half, second_half) = body.split_at(body.len() / 2);
     let (first_half, second_half) = (first_half.to_string(), second_half.to_string());
     // An upload whose body stops halfway until told to go on.
@@ -2666,8 +2665,7 @@ async fn one_address_cannot_hold_every_connection() {
 #[tokio::test]
 async fn a_causal_jobs_descriptors_can_be_read_while_it_runs_from_a_cursor() {
     let app = spawn_app().await;
-    let frames: Vec<Value> = (0..400).map(|i| frame(i as f64 / 30.0)).collect();
-    let body = json!({"camera": Camera::vga(), "frames": frames}).to_string();
+    let body = sequence_of(400).to_string();
     let job = app.start_job(&body, "?causal=true").await;
     let get = |query: String| {
         let request = app
