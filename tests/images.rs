@@ -215,7 +215,8 @@ fn calibrate_glove_measures_discs_standing_proud_of_the_palm_from_a_recording() 
         Glove::from_json(&std::fs::read_to_string(path("weighed.json")).unwrap()).unwrap();
     let weights = weighed.marker_weights.expect("marker weights written");
     assert!(weights.wrist_band < 0.5, "{weights:?}");
-    assert!(weights.mostly_hidden_ring < 0.5, "{weights:?}");
+    // Measured, not the configuration's 0.1 kept: such rings stray most.
+    assert!(weights.mostly_hidden_ring < 0.05, "{weights:?}");
 
     // Marker lists measure nothing of a glove: a one-line error.
     let out = glovetrack(&["synth", "--frames", "5", "-o", &path("markers.json")]);

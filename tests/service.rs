@@ -2502,7 +2502,7 @@ async fn a_smoothed_job_leaves_only_its_results_when_it_is_done() {
     let body = sequence_of(60).to_string();
     let descriptors = job_descriptors(&app, &body, "?smooth=true").await;
     assert_eq!(descriptors.len(), 60);
-    // Its two passes and the combined frames were held in files of their own.
+    // The files of its frames, passes and combined frames went with it.
     let names: Vec<String> = std::fs::read_dir(dir.path())
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())

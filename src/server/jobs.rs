@@ -263,8 +263,7 @@ struct Run {
     tracker: Tracker,
     /// The frames, in a file of the job's own while it waits and runs.
     frames: Spool<(f64, Vec<Observation>)>,
-    /// How many, and the last one's time.
-    count: usize,
+    /// The last frame's time.
     last_t: f64,
     /// Frame fits done so far: the pass that measures the glove (steadied
     /// image jobs), the forward pass, then (smoothed) the backward one.
@@ -288,13 +287,13 @@ struct Passes {
 
 impl Run {
     fn work(&self) -> usize {
-        self.measuring + self.count * if self.passes.is_some() { 2 } else { 1 }
+        self.measuring + self.frames.len() * if self.passes.is_some() { 2 } else { 1 }
     }
 
     /// Fits the next frame of the current pass; a causal job's descriptor
     /// is ready at once and returned.
     fn fit_next(&mut self) -> Result<Option<Descriptor>, ApiError> {
-        let n = self.count;
+        let n = self.frames.len();
         let k = self.next;
         self.next += 1;
         if k < self.measuring {
@@ -354,7 +353,7 @@ impl Run {
             let held = self
                 .held
                 .insert(Held::new(ahead.path.with_extension("held"))?);
-            let n = self.count;
+            let n = self.frames.len();
             let mut ahead = ahead.read_all()?;
             let mut frames = self.frames.read_all()?;
             for k in 0..n {
@@ -374,7 +373,7 @@ impl Run {
         for (line, pose) in held.read_back()?.zip(&poses) {
             let mut d = line?;
             let observations = match d.frame {
-                k if (k as usize) < self.count => Some(self.frames.read_at(k as usize)?.1),
+                k if (k as usize) < self.frames.len() => Some(self.frames.read_at(k as usize)?.1),
                 _ => None,
             };
             steady_frame(
@@ -447,6 +446,11 @@ impl<T: Serialize + serde::de::DeserializeOwned> Spool<T> {
             reader: None,
             kind: std::marker::PhantomData,
         })
+    }
+
+    /// Values written.
+    fn len(&self) -> usize {
+        self.offsets.len()
     }
 
     fn push(&mut self, value: &T) -> Result<(), ApiError> {
@@ -788,7 +792,6 @@ impl JobRegistry {
                 .then(|| Held::new(spool_path("held")))
                 .transpose()?,
             measuring,
-            count: times.len(),
             last_t: times.last().copied().unwrap_or(0.0),
             frames,
             next: 0,
@@ -798,7 +801,7 @@ impl JobRegistry {
             camera: run.tracker.camera().clone(),
             times,
             path,
-            frames: run.count,
+            frames: run.frames.len(),
             work: run.work(),
             cancelled: AtomicBool::new(false),
             _share: share,

@@ -464,12 +464,8 @@ fn a_points_free_share_is_what_its_fit_leaves_of_a_nudge_to_its_target() {
             let mut nudged = targets;
             nudged.uv[j][axis] += nudge;
             let nudged = Problem {
-                hand: &hand,
-                markers: &markers,
-                camera: &camera,
                 targets: &nudged,
-                prior: Some(&prior),
-                active: &ALL_ACTIVE,
+                ..problem
             };
             let fit = fitter.fit(&config, &nudged, &pose);
             fitter.residuals_px(&nudged, &fit.pose);

@@ -6,7 +6,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::Tracker;
-use crate::fit::{Keyframe, PointResidual};
+use crate::fit::{Keyframe, PointResidual, Targets};
 use crate::model::{MarkerKind, MarkerModel, MarkerWeights, NUM_JOINTS, Pose};
 use crate::sequence::Observation;
 
@@ -29,6 +29,11 @@ const GATHERED_KINDS: [MarkerKind; 5] = [
     MarkerKind::WristBand,
 ];
 
+/// Where `kind` stands in [`GATHERED_KINDS`].
+fn gathered(kind: MarkerKind) -> Option<usize> {
+    GATHERED_KINDS.iter().position(|g| *g == kind)
+}
+
 /// Each kind of marker's residuals over the well-tracked frames since the
 /// marker weights last changed ([`Tracker::gather_marker_noise`]).
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
@@ -43,21 +48,23 @@ pub(super) struct MarkerNoise {
 }
 
 impl MarkerNoise {
-    /// Adds one frame's residuals: `kinds`, `scores` and `residuals` per point.
+    /// Adds one frame's residuals, fitted to `targets` weighed by `weights`,
+    /// each point's marker of the kind `kind_of` says.
     fn add(
         &mut self,
-        kinds: impl Fn(usize) -> MarkerKind,
-        scores: &[f64; NUM_JOINTS],
+        kind_of: impl Fn(usize) -> MarkerKind,
+        targets: &Targets,
         residuals: &[Option<PointResidual>; NUM_JOINTS],
         weights: &MarkerWeights,
     ) {
         for (j, r) in residuals.iter().enumerate() {
             let Some(r) = r else { continue };
-            let kind = kinds(j);
-            let Some(k) = GATHERED_KINDS.iter().position(|g| *g == kind) else {
+            let kind = kind_of(j);
+            let Some(k) = gathered(kind) else {
                 continue;
             };
-            let scored = scores[j] * r.squared_px;
+            // A target weighs its score times its kind's weight.
+            let scored = targets.weight[j] / weights.of(kind) * r.squared_px;
             // A point far beyond its kind's noise is a misplaced marker.
             let bound = self
                 .ring_variance
@@ -109,14 +116,13 @@ impl Tracker {
     /// fixed point, reached over a few such windows.
     pub(super) fn gather_marker_noise(
         &mut self,
-        targets: &crate::fit::Targets,
+        targets: &Targets,
         residuals: &[Option<PointResidual>; NUM_JOINTS],
     ) {
         let in_force = self.marker_weights();
         let model = &self.marker_model;
-        let scores = std::array::from_fn(|j| targets.weight[j] / in_force.of(model.kind(j)));
         self.marker_noise
-            .add(|j| model.kind(j), &scores, residuals, &in_force);
+            .add(|j| model.kind(j), targets, residuals, &in_force);
         let config = &self.config.glove;
         if self.marker_noise.frames >= config.marker_weight_frames
             && let Some(measured) = self
@@ -240,8 +246,7 @@ impl Tracker {
         self.gather(observations);
         let targets = self.choose(Some(&projected));
         for j in (0..NUM_JOINTS).filter(|&j| targets.has(j)) {
-            let kind = self.marker_model.kind(j);
-            if let Some(k) = GATHERED_KINDS.iter().position(|g| *g == kind) {
+            if let Some(k) = gathered(self.marker_model.kind(j)) {
                 errors.squared_px[k].push((targets.uv[j] - projected[j]).norm_squared());
             }
         }

@@ -312,11 +312,16 @@ impl Tracker {
             ..in_force
         };
         let keyframes = &mut self.glove_learning.keyframes;
-        reweigh(keyframes, &self.marker_model, &in_force, &learning);
+        let reweighed = learning != in_force;
+        if reweighed {
+            reweigh(keyframes, &self.marker_model, &in_force, &learning);
+        }
         self.scratch
             .fitter
             .unbudgeted(|fitter| fit_factors(fitter, &problem, keyframes, &mut theta));
-        reweigh(keyframes, &self.marker_model, &learning, &in_force);
+        if reweighed {
+            reweigh(keyframes, &self.marker_model, &learning, &in_force);
+        }
         let in_use = factors_in_use(&theta, &config.min_change);
         let weights = self.marker_model.weights().copied();
         let views = self.marker_model.views();
