@@ -15,7 +15,7 @@ pub mod layout;
 pub mod sequence;
 
 pub use descriptor::{Descriptor, Params, PerAngle, Quality, Status, Velocities};
-pub use sequence::{Frame, InputError, Label, Marker, Observation, Sequence};
+pub use sequence::{Frame, InputError, Label, Marker, Observation, Sequence, SequenceHead};
 pub mod detect;
 pub mod eval;
 pub mod fit;

@@ -484,39 +484,12 @@ impl Marker {
 impl Sequence {
     /// Checks everything that serde cannot: camera, hand, timestamps, values.
     pub fn validate(&self) -> Result<HandGeometry, InputError> {
-        self.camera.validate()?;
-        let hand = self
-            .hand
-            .geometry()
-            .map_err(|e| InputError::new(None, "hand", e.to_string()))?;
-        if let GloveSpec::Inline(v) = &self.glove
-            && !v.is_object()
-        {
-            return Err(InputError::new(
-                None,
-                "glove",
-                "must be \"unique\", \"simple\" or a glove object",
-            ));
+        let hand = validate_head(&self.camera, &self.hand, &self.glove)?;
+        let mut frames = FrameChecker::default();
+        for frame in &self.frames {
+            frames.check(frame, &self.camera)?;
         }
-        if self.frames.is_empty() {
-            return Err(InputError::new(
-                None,
-                "frames",
-                "is empty: a sequence needs at least one frame",
-            ));
-        }
-        let mut last = f64::NEG_INFINITY;
-        for (i, f) in self.frames.iter().enumerate() {
-            f.validate(&self.camera, Some(i))?;
-            if f.t <= last {
-                return Err(InputError::new(
-                    Some(i),
-                    "t",
-                    format!("timestamps must increase ({} follows {})", f.t, last),
-                ));
-            }
-            last = f.t;
-        }
+        frames.finish()?;
         Ok(hand)
     }
 
@@ -536,6 +509,253 @@ impl Sequence {
         let mut seq = parse_json::<Sequence>(text)?;
         let hand = seq.prepare()?;
         Ok((seq, hand))
+    }
+}
+
+/// Checks a sequence's camera, hand and glove; gives the hand.
+fn validate_head(
+    camera: &Camera,
+    hand: &HandSpec,
+    glove: &GloveSpec,
+) -> Result<HandGeometry, InputError> {
+    camera.validate()?;
+    let hand = hand
+        .geometry()
+        .map_err(|e| InputError::new(None, "hand", e.to_string()))?;
+    if let GloveSpec::Inline(v) = glove
+        && !v.is_object()
+    {
+        return Err(InputError::new(
+            None,
+            "glove",
+            "must be \"unique\", \"simple\" or a glove object",
+        ));
+    }
+    Ok(hand)
+}
+
+/// Checks a sequence's frames one by one, in order: each frame's values,
+/// and that the timestamps increase.
+#[derive(Debug)]
+pub struct FrameChecker {
+    checked: usize,
+    last: f64,
+}
+
+impl Default for FrameChecker {
+    fn default() -> Self {
+        FrameChecker {
+            checked: 0,
+            last: f64::NEG_INFINITY,
+        }
+    }
+}
+
+impl FrameChecker {
+    /// Checks the next frame.
+    pub fn check(&mut self, frame: &Frame, camera: &Camera) -> Result<(), InputError> {
+        let index = self.checked;
+        frame.validate(camera, Some(index))?;
+        if frame.t <= self.last {
+            return Err(InputError::new(
+                Some(index),
+                "t",
+                format!(
+                    "timestamps must increase ({} follows {})",
+                    frame.t, self.last
+                ),
+            ));
+        }
+        self.last = frame.t;
+        self.checked += 1;
+        Ok(())
+    }
+
+    /// Checks that there was a frame at all.
+    pub fn finish(&self) -> Result<(), InputError> {
+        if self.checked == 0 {
+            return Err(InputError::new(
+                None,
+                "frames",
+                "is empty: a sequence needs at least one frame",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Everything of a sequence but its frames, as [`SequenceHead::read`]
+/// gives it.
+#[derive(Clone, Debug)]
+pub struct SequenceHead {
+    pub camera: Camera,
+    pub hand: HandSpec,
+    pub glove: GloveSpec,
+    pub mediapipe_mirrored: bool,
+}
+
+/// Why [`SequenceHead::read`] stopped.
+#[derive(Debug)]
+pub enum StreamError<D, E> {
+    /// The document is not a sequence.
+    Format(D),
+    /// The callback refused a frame.
+    Frame(E),
+}
+
+impl SequenceHead {
+    /// Reads a sequence document as `Sequence`'s `Deserialize` does (the same
+    /// fields, defaults and errors) but hands each frame to `each` as soon
+    /// as it is read instead of keeping it: a long upload need not be held.
+    /// The camera and hand may follow the frames in the document, so the
+    /// frames come unchecked and unresolved; see [`SequenceHead::prepare`].
+    pub fn read<'de, D, E>(
+        deserializer: D,
+        mut each: impl FnMut(Frame) -> Result<(), E>,
+    ) -> Result<SequenceHead, StreamError<D::Error, E>>
+    where
+        D: serde::Deserializer<'de>,
+    {
+        let mut refused = None;
+        let visitor = HeadVisitor {
+            each: &mut each,
+            refused: &mut refused,
+        };
+        let read = deserializer.deserialize_struct("Sequence", HEAD_FIELDS, visitor);
+        match (read, refused) {
+            (_, Some(e)) => Err(StreamError::Frame(e)),
+            (read, None) => read.map_err(StreamError::Format),
+        }
+    }
+
+    /// Checks the camera, hand and glove; gives the hand.
+    pub fn validate(&self) -> Result<HandGeometry, InputError> {
+        validate_head(&self.camera, &self.hand, &self.glove)
+    }
+
+    /// Readies a frame read with this head as [`Sequence::prepare`] does:
+    /// its MediaPipe result becomes markers.
+    pub fn prepare(&self, frame: &mut Frame, hand: Handedness) {
+        frame.resolve_landmarks(&self.camera, hand, self.mediapipe_mirrored);
+    }
+}
+
+const HEAD_FIELDS: &[&str] = &["camera", "hand", "glove", "mediapipe_mirrored", "frames"];
+
+/// The keys of a sequence; an unknown one is an error, as `Sequence`'s.
+#[derive(Deserialize)]
+#[serde(field_identifier, rename_all = "snake_case")]
+enum HeadField {
+    Camera,
+    Hand,
+    Glove,
+    MediapipeMirrored,
+    Frames,
+}
+
+/// Hand-written because a derived `Deserialize` cannot pass frames on as
+/// they are read; its fields must stay those of [`Sequence`] (a test
+/// checks both read a full document alike).
+struct HeadVisitor<'a, F, E> {
+    each: &'a mut F,
+    refused: &'a mut Option<E>,
+}
+
+fn set_once<T, E: serde::de::Error>(
+    slot: &mut Option<T>,
+    value: T,
+    name: &'static str,
+) -> Result<(), E> {
+    if slot.replace(value).is_some() {
+        return Err(E::duplicate_field(name));
+    }
+    Ok(())
+}
+
+impl<'de, F, E> serde::de::Visitor<'de> for HeadVisitor<'_, F, E>
+where
+    F: FnMut(Frame) -> Result<(), E>,
+{
+    type Value = SequenceHead;
+
+    fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str("a JSON object")
+    }
+
+    fn visit_map<A: serde::de::MapAccess<'de>>(self, mut map: A) -> Result<SequenceHead, A::Error> {
+        use crate::json::Object;
+        let (mut camera, mut hand, mut glove, mut mirrored, mut frames) =
+            (None, None, None, None, None);
+        while let Some(key) = map.next_key::<HeadField>()? {
+            match key {
+                HeadField::Camera => {
+                    set_once(&mut camera, map.next_value::<Object<Camera>>()?.0, "camera")?
+                }
+                HeadField::Hand => {
+                    set_once(&mut hand, map.next_value::<Object<HandSpec>>()?.0, "hand")?
+                }
+                HeadField::Glove => set_once(&mut glove, map.next_value::<GloveSpec>()?, "glove")?,
+                HeadField::MediapipeMirrored => set_once(
+                    &mut mirrored,
+                    map.next_value::<bool>()?,
+                    "mediapipe_mirrored",
+                )?,
+                HeadField::Frames => {
+                    if frames.is_some() {
+                        return Err(serde::de::Error::duplicate_field("frames"));
+                    }
+                    frames = Some(map.next_value_seed(FramesSeed {
+                        each: &mut *self.each,
+                        refused: &mut *self.refused,
+                    })?);
+                }
+            }
+        }
+        frames.ok_or_else(|| serde::de::Error::missing_field("frames"))?;
+        Ok(SequenceHead {
+            camera: camera.ok_or_else(|| serde::de::Error::missing_field("camera"))?,
+            hand: hand.unwrap_or_default(),
+            glove: glove.unwrap_or_default(),
+            mediapipe_mirrored: mirrored.unwrap_or(false),
+        })
+    }
+}
+
+/// The `frames` list, each frame handed on as read.
+struct FramesSeed<'a, F, E> {
+    each: &'a mut F,
+    refused: &'a mut Option<E>,
+}
+
+impl<'de, F, E> serde::de::DeserializeSeed<'de> for FramesSeed<'_, F, E>
+where
+    F: FnMut(Frame) -> Result<(), E>,
+{
+    type Value = ();
+
+    fn deserialize<D: serde::Deserializer<'de>>(self, deserializer: D) -> Result<(), D::Error> {
+        deserializer.deserialize_seq(self)
+    }
+}
+
+impl<'de, F, E> serde::de::Visitor<'de> for FramesSeed<'_, F, E>
+where
+    F: FnMut(Frame) -> Result<(), E>,
+{
+    type Value = ();
+
+    fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str("a sequence")
+    }
+
+    fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<(), A::Error> {
+        while let Some(crate::json::Object(frame)) = seq.next_element()? {
+            if let Err(e) = (self.each)(frame) {
+                *self.refused = Some(e);
+                return Err(serde::de::Error::custom("a frame was refused"));
+            }
+        }
+        Ok(())
     }
 }
 
@@ -780,5 +1000,96 @@ mod tests {
         let (back, _) = Sequence::from_json(&text).unwrap();
         assert_eq!(back.frames.len(), 3);
         assert!(back.frames.iter().all(|f| f.truth.is_some()));
+    }
+
+    /// `SequenceHead::read` over `text`: the head and the frames handed on.
+    fn read_streamed(text: &str) -> Result<(SequenceHead, Vec<Frame>), String> {
+        let mut frames = Vec::new();
+        let mut de = serde_json::Deserializer::from_str(text);
+        let head = SequenceHead::read(&mut de, |f| {
+            frames.push(f);
+            Ok::<(), ()>(())
+        })
+        .map_err(|e| match e {
+            StreamError::Format(e) => e.to_string(),
+            StreamError::Frame(()) => "refused".into(),
+        })?;
+        de.end().map_err(|e| e.to_string())?;
+        Ok((head, frames))
+    }
+
+    #[test]
+    fn a_sequence_read_frame_by_frame_is_the_sequence_parsed_whole() {
+        // Keys sorted, as many JSON writers do: the frames before the hand.
+        let text = r#"{"camera": {"fx": 500, "fy": 500, "cx": 320, "cy": 240, "width": 640, "height": 480},
+            "frames": [{"t": 0.0, "markers": [{"joint": "wrist", "x": 301.2, "y": 388.0, "score": 0.5}]},
+                       {"t": 0.5, "image": "a.png"}],
+            "glove": "simple", "hand": {"handedness": "left", "hand_length": 0.2},
+            "mediapipe_mirrored": true}"#;
+        let whole: Sequence = parse_json(text).unwrap();
+        let (head, frames) = read_streamed(text).unwrap();
+        assert_eq!(
+            serde_json::to_value(&head.camera).unwrap(),
+            serde_json::to_value(&whole.camera).unwrap()
+        );
+        assert_eq!(head.hand, whole.hand);
+        assert_eq!(head.glove, whole.glove);
+        assert!(head.mediapipe_mirrored && whole.mediapipe_mirrored);
+        assert_eq!(
+            serde_json::to_value(&frames).unwrap(),
+            serde_json::to_value(&whole.frames).unwrap()
+        );
+        let (defaults, _) = read_streamed(GOOD).unwrap();
+        let whole: Sequence = parse_json(GOOD).unwrap();
+        assert_eq!(defaults.glove, whole.glove);
+        assert!(!defaults.mediapipe_mirrored);
+    }
+
+    #[test]
+    fn a_sequence_read_frame_by_frame_refuses_what_the_whole_parse_refuses() {
+        let camera = r#""camera": {"fx": 500, "fy": 500, "cx": 320, "cy": 240, "width": 640, "height": 480}"#;
+        let frames = r#""frames": [{"t": 0}]"#;
+        for (text, expect) in [
+            (
+                format!("{{{camera}, {frames}, \"colour\": 1}}"),
+                "unknown field `colour`",
+            ),
+            (format!("{{{frames}}}"), "missing field `camera`"),
+            (format!("{{{camera}}}"), "missing field `frames`"),
+            (
+                format!("{{{camera}, {frames}, {frames}}}"),
+                "duplicate field `frames`",
+            ),
+            (
+                format!("{{{camera}, {camera}, {frames}}}"),
+                "duplicate field `camera`",
+            ),
+            (format!("[{{{camera}}}, []]"), "expected a JSON object"),
+            (
+                format!("{{{camera}, \"frames\": [[0.5, []]]}}"),
+                "expected a JSON object",
+            ),
+        ] {
+            let streamed = read_streamed(&text).unwrap_err();
+            assert!(streamed.contains(expect), "{text}: {streamed}");
+            assert!(parse_json::<Sequence>(&text).is_err(), "{text}");
+        }
+        let refused = SequenceHead::read(&mut serde_json::Deserializer::from_str(GOOD), |f| {
+            if f.t > 0.0 { Err(f.t) } else { Ok(()) }
+        });
+        assert!(matches!(refused, Err(StreamError::Frame(t)) if t == 0.033));
+    }
+
+    #[test]
+    fn frames_checked_one_by_one_must_exist_and_move_forward_in_time() {
+        let (head, frames) = read_streamed(GOOD).unwrap();
+        let mut checker = FrameChecker::default();
+        assert!(checker.finish().is_err(), "no frame yet");
+        for f in &frames {
+            checker.check(f, &head.camera).unwrap();
+        }
+        checker.finish().unwrap();
+        let e = checker.check(&frames[0], &head.camera).unwrap_err();
+        assert_eq!((e.frame, e.field.as_str()), (Some(2), "t"));
     }
 }
