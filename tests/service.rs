@@ -2828,3 +2828,60 @@ async fn a_session_measures_its_glove_from_image_frames_and_shows_it_as_a_glove_
     .await;
     app.shutdown().await;
 }
+
+#[tokio::test]
+async fn an_upload_is_read_in_any_key_order_and_its_images_are_checked_at_once_and_detected_in_the_job()
+ {
+    let app = spawn_app().await;
+    // The camera after the frames it is needed to check.
+    let sequence = sequence_of(6);
+    let camera_last = format!(
+        r#"{{"frames": {}, "hand": {{"handedness": "left"}}, "camera": {}}}"#,
+        sequence["frames"], sequence["camera"]
+    );
+    let mut camera_first = sequence.clone();
+    camera_first["hand"] = json!({"handedness": "left"});
+    let joints = |descriptors: Vec<Value>| -> Vec<Value> {
+        descriptors.iter().map(|d| d["joints"].clone()).collect()
+    };
+    let read_late = joints(job_descriptors(&app, &camera_last, "").await);
+    let read_early = joints(job_descriptors(&app, &camera_first.to_string(), "").await);
+    assert_eq!(read_late.len(), 6);
+    assert_eq!(read_late, read_early);
+
+    use base64::Engine;
+    let with_second_image = |second: Vec<u8>| {
+        let encode = |bytes: Vec<u8>| base64::engine::general_purpose::STANDARD.encode(bytes);
+        json!({"camera": Camera::vga(), "frames": [
+            {"t": 0.0, "image_base64": encode(rendered_png(4))},
+            {"t": 0.1, "image_base64": encode(second)}]})
+    };
+    let upload = |sequence: Value| {
+        app.http
+            .post(app.url("/v1/sequences"))
+            .json(&sequence)
+            .send()
+    };
+    // What an image's header says is checked at upload.
+    let r = upload(with_second_image(png_bytes(32, 32))).await.unwrap();
+    assert_problem(r, 422, "frame 1").await;
+    let r = upload(with_second_image(png_claiming(100_000, 100_000)))
+        .await
+        .unwrap();
+    assert_problem(r, 413, "frame 1").await;
+    // What only decoding finds fails the job, naming the frame.
+    let cut_off = png_bytes(640, 480)[..64].to_vec();
+    let r = upload(with_second_image(cut_off)).await.unwrap();
+    assert_eq!(r.status(), 202);
+    let job = r.json::<Value>().await.unwrap()["job"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let status = wait_for_job(&app, &job).await;
+    assert_eq!(status["state"], "failed", "{status}");
+    assert!(
+        status["error"].as_str().unwrap().contains("frame 1"),
+        "{status}"
+    );
+    app.shutdown().await;
+}

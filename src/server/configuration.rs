@@ -224,6 +224,7 @@ impl ServerConfig {
             max_frames: self.max_job_frames,
             max_result_bytes: self.max_job_result_bytes,
             dir: self.job_dir.clone().unwrap_or_else(std::env::temp_dir),
+            max_image_pixels: self.max_image_pixels,
         }
     }
 

@@ -74,6 +74,26 @@ pub struct Problem {
 }
 
 impl ApiError {
+    /// The same error with `context` (what it is about) before its detail.
+    pub fn context(self, context: impl std::fmt::Display) -> ApiError {
+        use ApiError::*;
+        let with = |detail: String| format!("{context}: {detail}");
+        match self {
+            Malformed(d) => Malformed(with(d)),
+            NotFound(d) => NotFound(with(d)),
+            Unauthorized(d) => Unauthorized(with(d)),
+            Forbidden(d) => Forbidden(with(d)),
+            Conflict(d) => Conflict(with(d)),
+            TooLarge(d) => TooLarge(with(d)),
+            UnsupportedMedia(d) => UnsupportedMedia(with(d)),
+            Invalid(d) => Invalid(with(d)),
+            TooManyRequests(d) => TooManyRequests(with(d)),
+            Timeout(d) => Timeout(with(d)),
+            Unavailable(d) => Unavailable(with(d)),
+            Internal(d) => Internal(with(d)),
+        }
+    }
+
     pub fn status(&self) -> StatusCode {
         match self {
             ApiError::Malformed(_) => StatusCode::BAD_REQUEST,

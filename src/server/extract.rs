@@ -61,6 +61,21 @@ pub async fn read_body<S: Send + Sync>(request: Request, state: &S) -> Result<By
         })
 }
 
+/// What a body that failed while streamed in answers, as [`read_body`] would.
+pub fn body_error(error: axum::Error) -> ApiError {
+    let mut cause: Option<&(dyn std::error::Error + 'static)> = Some(&error);
+    while let Some(e) = cause {
+        if e.is::<http_body_util::LengthLimitError>() {
+            return ApiError::TooLarge("the body is bigger than this route allows".into());
+        }
+        cause = e.source();
+    }
+    if is_timeout(&error) {
+        return ApiError::Timeout("the body arrived too slowly".into());
+    }
+    ApiError::Malformed(format!("could not read the body: {error}"))
+}
+
 fn is_timeout(error: &(dyn std::error::Error + 'static)) -> bool {
     let mut cause = Some(error);
     while let Some(e) = cause {
@@ -76,18 +91,21 @@ fn is_timeout(error: &(dyn std::error::Error + 'static)) -> bool {
 /// The detail names the path of the offending field.
 pub fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
     let mut de = serde_json::Deserializer::from_slice(bytes);
-    let value = serde_path_to_error::deserialize(MapOnly(&mut de)).map_err(|e| {
-        let path = e.path().to_string();
-        let inner = e.into_inner();
-        let detail = match path.as_str() {
-            "." | "" | "?" => inner.to_string(),
-            p => format!("{p}: {inner}"),
-        };
-        match inner.classify() {
-            serde_json::error::Category::Data => ApiError::Invalid(detail),
-            _ => ApiError::Malformed(detail),
-        }
-    })?;
+    let value = serde_path_to_error::deserialize(MapOnly(&mut de)).map_err(json_error)?;
     de.end().map_err(|e| ApiError::Malformed(e.to_string()))?;
     Ok(value)
+}
+
+/// A JSON error with the path of the field it is in: syntax 400, values 422.
+pub fn json_error(error: serde_path_to_error::Error<serde_json::Error>) -> ApiError {
+    let path = error.path().to_string();
+    let inner = error.into_inner();
+    let detail = match path.as_str() {
+        "." | "" | "?" => inner.to_string(),
+        p => format!("{p}: {inner}"),
+    };
+    match inner.classify() {
+        serde_json::error::Category::Data => ApiError::Invalid(detail),
+        _ => ApiError::Malformed(detail),
+    }
 }

@@ -6,24 +6,28 @@
 
 use std::collections::HashMap;
 use std::fs::File;
-use std::io::{BufRead, BufReader, BufWriter, Read, Write};
+use std::io::{BufRead, BufReader, BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use axum::body::Body;
+use glovetrack_core::detect::Detector;
 use glovetrack_core::layout::{Layout, RecordingWriter};
+use glovetrack_core::sequence::GloveSpec;
 use glovetrack_core::track::{
     PassFrame, Smoothing, SteadyFrame, combine_frame, reversed_time, steady_frame, steady_poses,
 };
 use glovetrack_core::{Camera, Descriptor, HandGeometry, Observation, Tracker};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 use super::error::ApiError;
+use super::images::{self, ImageFrame};
 use super::sessions::{FrameSource, fit_frame};
 use super::shares::Share;
+use super::spool::{Spool, spool_error};
 use super::workers::{Lane, Overflow, SubmitError, WorkerPool};
 
 /// Frames fitted per work item before the job yields its worker.
@@ -60,9 +64,47 @@ pub struct JobStatus {
 pub struct JobInput {
     /// A tracker set up for the sequence: camera, hand, glove.
     pub tracker: Tracker,
-    pub frames: Vec<(f64, Vec<Observation>)>,
+    /// Each frame's time and what it holds, in order.
+    pub frames: Spool<(f64, FrameInput)>,
+    /// The frames' timestamps.
+    pub times: Vec<f64>,
+    /// The glove the image frames show; `None` when there are none.
+    pub images: Option<GloveSpec>,
     /// How much of the recording each frame draws on.
     pub smoothing: Smoothing,
+}
+
+/// What a frame of a job holds until it is fitted.
+#[derive(Debug, Serialize, Deserialize)]
+pub enum FrameInput {
+    /// Points, as the tracker takes them.
+    Observed(Vec<Observation>),
+    /// An encoded image, detected on the job's lane before the fits.
+    Image(bytes::Bytes),
+}
+
+impl JobInput {
+    /// Steps of work the job takes: detecting its images, measuring the
+    /// glove (steadied jobs that learn it), then one fit per frame and pass.
+    pub fn work(&self) -> usize {
+        let n = self.frames.len();
+        let detecting = if self.images.is_some() { n } else { 0 };
+        detecting
+            + self.measuring()
+            + n * if self.smoothing == Smoothing::Passes {
+                2
+            } else {
+                1
+            }
+    }
+
+    fn measuring(&self) -> usize {
+        if self.smoothing == Smoothing::Steadied && self.tracker.learns_glove() {
+            self.frames.len()
+        } else {
+            0
+        }
+    }
 }
 
 /// One uploaded sequence being fitted.
@@ -262,12 +304,17 @@ impl Job {
 struct Run {
     tracker: Tracker,
     /// The frames, in a file of the job's own while it waits and runs.
-    frames: Spool<(f64, Vec<Observation>)>,
+    frames: Spool<(f64, FrameInput)>,
     /// The last frame's time.
     last_t: f64,
-    /// Frame fits done so far: the pass that measures the glove (steadied
-    /// image jobs), the forward pass, then (smoothed) the backward one.
+    /// Steps done so far: detecting the images, the pass that measures the
+    /// glove (steadied image jobs), the forward pass, then (smoothed) the
+    /// backward one.
     next: usize,
+    /// While the images are detected: the detector and the frames so far.
+    detecting: Option<Detecting>,
+    /// Frames detected (0: none had to be).
+    detected: usize,
     /// Frames of the pass that measures the glove (0: none).
     measuring: usize,
     /// When smoothed, the passes so far; `None` for a causal job.
@@ -285,20 +332,70 @@ struct Passes {
     behind: Spool<PassFrame>,
 }
 
+/// A job's images being detected, each frame on the job's lane.
+struct Detecting {
+    detector: Detector,
+    max_pixels: u64,
+    /// The frames so far with their images detected.
+    frames: Spool<(f64, FrameInput)>,
+}
+
+impl Detecting {
+    /// Detects frame `k`'s image, if it is one, and keeps its points.
+    fn observe(
+        &mut self,
+        camera: &Camera,
+        k: usize,
+        (t, frame): (f64, FrameInput),
+    ) -> Result<(), ApiError> {
+        let observations = match frame {
+            FrameInput::Observed(o) => o,
+            FrameInput::Image(bytes) => images::detect_markers(
+                camera,
+                &mut self.detector,
+                &ImageFrame::Encoded(&bytes),
+                self.max_pixels,
+            )
+            .map_err(|e| e.context(format!("frame {k}")))?,
+        };
+        self.frames.push(&(t, FrameInput::Observed(observations)))
+    }
+}
+
 impl Run {
     fn work(&self) -> usize {
-        self.measuring + self.frames.len() * if self.passes.is_some() { 2 } else { 1 }
+        self.detected
+            + self.measuring
+            + self.frames.len() * if self.passes.is_some() { 2 } else { 1 }
     }
 
-    /// Fits the next frame of the current pass; a causal job's descriptor
-    /// is ready at once and returned.
+    /// Frame `k`'s time and points.
+    fn observed(&mut self, k: usize) -> Result<(f64, Vec<Observation>), ApiError> {
+        match self.frames.read_at(k)? {
+            (t, FrameInput::Observed(observations)) => Ok((t, observations)),
+            (_, FrameInput::Image(_)) => Err(spool_error(format!("frame {k} is not detected"))),
+        }
+    }
+
+    /// Takes the next step: detects a frame's image, or fits the next frame
+    /// of the current pass; a causal job's descriptor is ready at once and
+    /// returned.
     fn fit_next(&mut self) -> Result<Option<Descriptor>, ApiError> {
         let n = self.frames.len();
         let k = self.next;
         self.next += 1;
+        if let Some(detecting) = &mut self.detecting {
+            detecting.observe(self.tracker.camera(), k, self.frames.read_at(k)?)?;
+            if k + 1 == n {
+                let detected = self.detecting.take().unwrap_or_else(|| unreachable!());
+                self.frames = detected.frames;
+            }
+            return Ok(None);
+        }
+        let k = k - self.detected;
         if k < self.measuring {
             // As `track_recording`: the glove measured first, then tracked with.
-            let (t, observations) = self.frames.read_at(k)?;
+            let (t, observations) = self.observed(k)?;
             fit_frame(&mut self.tracker, t, &observations, FrameSource::Job)?;
             if k + 1 == self.measuring {
                 self.tracker = self.tracker.fresh();
@@ -306,8 +403,8 @@ impl Run {
             return Ok(None);
         }
         let k = k - self.measuring;
-        let Some(passes) = &mut self.passes else {
-            let (t, observations) = self.frames.read_at(k)?;
+        if self.passes.is_none() {
+            let (t, observations) = self.observed(k)?;
             let d = fit_frame(&mut self.tracker, t, &observations, FrameSource::Job)?;
             return Ok(match &mut self.held {
                 Some(held) => {
@@ -316,24 +413,25 @@ impl Run {
                 }
                 None => Some(d),
             });
-        };
+        }
         if k == n {
             // The backward pass starts with no motion known, and with what the
             // forward pass learned of the hand (as `track_smoothed`).
             self.tracker = self.tracker.fresh();
         }
-        let (pass, index) = if k < n {
-            (&mut passes.ahead, k)
-        } else {
-            (&mut passes.behind, 2 * n - 1 - k)
-        };
-        let (t, observations) = self.frames.read_at(index)?;
+        let (t, observations) = self.observed(if k < n { k } else { 2 * n - 1 - k })?;
         let t = if k < n {
             t
         } else {
             reversed_time(self.last_t, t)
         };
         let d = fit_frame(&mut self.tracker, t, &observations, FrameSource::Job)?;
+        let passes = self.passes.as_mut().unwrap_or_else(|| unreachable!());
+        let pass = if k < n {
+            &mut passes.ahead
+        } else {
+            &mut passes.behind
+        };
         pass.push(&PassFrame::after(&self.tracker, d))?;
         Ok(None)
     }
@@ -350,18 +448,20 @@ impl Run {
         }) = self.passes.take()
         {
             // Combined frame by frame, then steadied as a steadied job is.
-            let held = self
-                .held
-                .insert(Held::new(ahead.path.with_extension("held"))?);
             let n = self.frames.len();
             let mut ahead = ahead.read_all()?;
-            let mut frames = self.frames.read_all()?;
             for k in 0..n {
-                let missing = || spool_error("a frame is missing");
-                let a = ahead.next().ok_or_else(missing)??;
-                let (_, observations) = frames.next().ok_or_else(missing)??;
+                let a = ahead
+                    .next()
+                    .ok_or_else(|| spool_error("a frame is missing"))??;
+                let (_, observations) = self.observed(k)?;
                 let b = behind.read_at(n - 1 - k)?;
-                held.push(&combine_frame(&self.tracker, a, b, &observations))?;
+                let combined = combine_frame(&self.tracker, a, b, &observations);
+                let held = self
+                    .held
+                    .as_mut()
+                    .ok_or_else(|| spool_error("no place for the combined passes"))?;
+                held.push(&combined)?;
             }
         }
         let Some(mut held) = self.held.take() else {
@@ -373,7 +473,7 @@ impl Run {
         for (line, pose) in held.read_back()?.zip(&poses) {
             let mut d = line?;
             let observations = match d.frame {
-                k if (k as usize) < self.frames.len() => Some(self.frames.read_at(k as usize)?.1),
+                k if (k as usize) < self.frames.len() => Some(self.observed(k as usize)?.1),
                 _ => None,
             };
             steady_frame(
@@ -397,9 +497,9 @@ struct Held {
 }
 
 impl Held {
-    fn new(path: PathBuf) -> Result<Held, ApiError> {
+    fn new(dir: &Path) -> Result<Held, ApiError> {
         Ok(Held {
-            spool: Spool::new(path)?,
+            spool: Spool::new(dir)?,
             steady: Vec::new(),
         })
     }
@@ -414,100 +514,6 @@ impl Held {
         &mut self,
     ) -> Result<impl Iterator<Item = Result<Descriptor, ApiError>> + use<>, ApiError> {
         self.spool.read_all()
-    }
-}
-
-fn spool_error(e: impl std::fmt::Display) -> ApiError {
-    ApiError::Internal(format!("job spool: {e}"))
-}
-
-/// Values of one kind written to a file of a job's own, read back in
-/// order or one by one: where each record begins is kept (8 bytes a
-/// value). Records are MessagePack with field names, a length before each:
-/// a descriptor as a JSON line cost about five times the time to write and
-/// read back. The file goes when the spool does.
-struct Spool<T> {
-    file: BufWriter<File>,
-    path: PathBuf,
-    offsets: Vec<u64>,
-    written: u64,
-    /// The reader of [`Spool::read_at`], and the record it stands at.
-    reader: Option<(BufReader<File>, usize)>,
-    kind: std::marker::PhantomData<T>,
-}
-
-impl<T: Serialize + serde::de::DeserializeOwned> Spool<T> {
-    fn new(path: PathBuf) -> Result<Spool<T>, ApiError> {
-        Ok(Spool {
-            file: create_results(&path)?,
-            path,
-            offsets: Vec::new(),
-            written: 0,
-            reader: None,
-            kind: std::marker::PhantomData,
-        })
-    }
-
-    /// Values written.
-    fn len(&self) -> usize {
-        self.offsets.len()
-    }
-
-    fn push(&mut self, value: &T) -> Result<(), ApiError> {
-        let record = rmp_serde::to_vec_named(value).map_err(spool_error)?;
-        let length = u32::try_from(record.len()).map_err(spool_error)?;
-        self.file
-            .write_all(&length.to_le_bytes())
-            .and_then(|()| self.file.write_all(&record))
-            .map_err(spool_error)?;
-        self.offsets.push(self.written);
-        self.written += 4 + record.len() as u64;
-        Ok(())
-    }
-
-    /// A reader of the records from the start.
-    fn open(&mut self) -> Result<BufReader<File>, ApiError> {
-        self.file.flush().map_err(spool_error)?;
-        Ok(BufReader::new(File::open(&self.path).map_err(spool_error)?))
-    }
-
-    /// Every value in the order written.
-    fn read_all(&mut self) -> Result<impl Iterator<Item = Result<T, ApiError>> + use<T>, ApiError> {
-        let mut reader = self.open()?;
-        Ok((0..self.offsets.len()).map(move |_| read_record(&mut reader)))
-    }
-
-    /// The `k`-th value written.
-    fn read_at(&mut self, k: usize) -> Result<T, ApiError> {
-        use std::io::{Seek, SeekFrom};
-        let offset = *self
-            .offsets
-            .get(k)
-            .ok_or_else(|| spool_error("no such record"))?;
-        if self.reader.is_none() {
-            self.reader = Some((self.open()?, 0));
-        }
-        let (reader, at) = self.reader.as_mut().unwrap_or_else(|| unreachable!());
-        // A seek drops the read buffer: reading on is cheaper where it can.
-        if *at != k {
-            reader.seek(SeekFrom::Start(offset)).map_err(spool_error)?;
-        }
-        *at = k + 1;
-        read_record(reader)
-    }
-}
-
-fn read_record<T: serde::de::DeserializeOwned>(reader: &mut impl Read) -> Result<T, ApiError> {
-    let mut length = [0; 4];
-    reader.read_exact(&mut length).map_err(spool_error)?;
-    let mut record = vec![0; u32::from_le_bytes(length) as usize];
-    reader.read_exact(&mut record).map_err(spool_error)?;
-    rmp_serde::from_slice(&record).map_err(spool_error)
-}
-
-impl<T> Drop for Spool<T> {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_file(&self.path);
     }
 }
 
@@ -680,6 +686,8 @@ pub struct JobLimits {
     pub max_result_bytes: u64,
     /// Where result files go.
     pub dir: PathBuf,
+    /// Most pixels an image frame may claim.
+    pub max_image_pixels: u64,
 }
 
 impl JobRegistry {
@@ -688,6 +696,11 @@ impl JobRegistry {
             jobs: Mutex::new(HashMap::new()),
             limits,
         }
+    }
+
+    /// Where jobs keep their files.
+    pub fn dir(&self) -> &Path {
+        &self.limits.dir
     }
 
     /// Refuses a sequence longer than a job may be (413).
@@ -738,20 +751,14 @@ impl JobRegistry {
         results: impl FnOnce() -> Result<(Results, Option<PathBuf>), ApiError>,
     ) -> Result<Arc<Job>, ApiError> {
         self.check_frames(input.frames.len())?;
-        // Spooled before the job table is locked: other requests need not
-        // wait on the disk. Named for this run: a job taken again after its
-        // worker died may run where that worker's files were left.
-        let run_id = uuid::Uuid::new_v4().simple().to_string();
-        let spool_path = |what: &str| {
-            self.limits
-                .dir
-                .join(format!("glovetrack-job-{id}-{run_id}.{what}"))
+        let detecting = match &input.images {
+            Some(glove) => Some(Detecting {
+                detector: images::detector_for(glove)?,
+                max_pixels: self.limits.max_image_pixels,
+                frames: Spool::new(&self.limits.dir)?,
+            }),
+            None => None,
         };
-        let mut frames = Spool::new(spool_path("frames"))?;
-        for frame in &input.frames {
-            frames.push(frame)?;
-        }
-        let times: Vec<f64> = input.frames.iter().map(|(t, _)| *t).collect();
         let mut jobs = lock(&self.jobs);
         if jobs.len() >= self.limits.max_jobs {
             let oldest_finished = jobs
@@ -772,37 +779,40 @@ impl JobRegistry {
             }
         }
         let (results, path) = results()?;
-        let measuring = if input.smoothing == Smoothing::Steadied && input.tracker.learns_glove() {
-            input.frames.len()
-        } else {
-            0
-        };
-        drop(input.frames);
+        let dir = &self.limits.dir;
+        let work = input.work();
         let run = Run {
-            tracker: input.tracker,
+            measuring: input.measuring(),
+            detected: if detecting.is_some() {
+                input.frames.len()
+            } else {
+                0
+            },
+            detecting,
             passes: (input.smoothing == Smoothing::Passes)
                 .then(|| -> Result<Passes, ApiError> {
                     Ok(Passes {
-                        ahead: Spool::new(spool_path("ahead"))?,
-                        behind: Spool::new(spool_path("behind"))?,
+                        ahead: Spool::new(dir)?,
+                        behind: Spool::new(dir)?,
                     })
                 })
                 .transpose()?,
-            held: (input.smoothing == Smoothing::Steadied)
-                .then(|| Held::new(spool_path("held")))
+            held: (input.smoothing != Smoothing::Causal)
+                .then(|| Held::new(dir))
                 .transpose()?,
-            measuring,
-            last_t: times.last().copied().unwrap_or(0.0),
-            frames,
+            last_t: input.times.last().copied().unwrap_or(0.0),
+            tracker: input.tracker,
+            frames: input.frames,
             next: 0,
         };
+        debug_assert_eq!(run.work(), work);
         let job = Arc::new(Job {
             id: id.clone(),
             camera: run.tracker.camera().clone(),
-            times,
+            times: input.times,
             path,
             frames: run.frames.len(),
-            work: run.work(),
+            work,
             cancelled: AtomicBool::new(false),
             _share: share,
             progress: Mutex::new(Progress {

@@ -32,6 +32,7 @@ pub mod demo;
 pub mod error;
 pub mod extract;
 pub mod images;
+pub mod intake;
 pub mod jobs;
 pub mod openapi;
 pub mod queue;
@@ -39,6 +40,7 @@ mod routes;
 pub mod schemas;
 pub mod sessions;
 pub mod shares;
+pub mod spool;
 pub mod store;
 pub mod stream;
 pub mod telemetry;
@@ -116,6 +118,7 @@ impl App {
                 config.job_retention(),
                 config.max_jobs,
                 config.max_jobs_per_client,
+                config.job_limits().dir,
             )
         });
         Ok(Arc::new(App {

@@ -18,13 +18,15 @@ use std::time::Duration;
 
 use axum::body::Body;
 use glovetrack_core::layout::Layout;
+use glovetrack_core::sequence::GloveSpec;
 use glovetrack_core::track::Smoothing;
-use glovetrack_core::{Camera, HandGeometry, Observation, Tracker};
+use glovetrack_core::{Camera, HandGeometry, Tracker};
 use serde::{Deserialize, Serialize};
 
 use super::error::ApiError;
-use super::jobs::{JobInput, JobState, JobStatus, convert_streaming, download_writer};
+use super::jobs::{FrameInput, JobInput, JobState, JobStatus, convert_streaming, download_writer};
 use super::shares::Client;
+use super::spool::Spool;
 use super::store::{PREFIX, Store, decode_off_runtime};
 
 /// Lines of one results chunk: a causal job's results become readable
@@ -35,11 +37,51 @@ pub const LINES_PER_CHUNK: usize = 64;
 pub const MAX_ATTEMPTS: u32 = 3;
 
 /// A job's input as queued: what [`JobInput`] holds.
-#[derive(Serialize, Deserialize)]
+#[derive(Deserialize)]
 struct StoredInput {
     tracker: Tracker,
-    frames: Vec<(f64, Vec<Observation>)>,
+    frames: Vec<(f64, FrameInput)>,
+    images: Option<GloveSpec>,
     smoothing: Smoothing,
+}
+
+/// A job's input encoded for the queue, with what the job's record says
+/// of it.
+pub struct EncodedInput {
+    bytes: Vec<u8>,
+    frames: usize,
+    work: usize,
+    camera: String,
+    times: String,
+}
+
+impl EncodedInput {
+    /// Encodes `input`; blocking work (it reads the frames back from
+    /// their spool).
+    pub fn of(mut input: JobInput) -> Result<EncodedInput, ApiError> {
+        #[derive(Serialize)]
+        struct StoredInputRef<'a, F> {
+            tracker: &'a Tracker,
+            frames: F,
+            images: &'a Option<GloveSpec>,
+            smoothing: Smoothing,
+        }
+        let work = input.work();
+        let bytes = rmp_serde::to_vec_named(&StoredInputRef {
+            tracker: &input.tracker,
+            frames: input.frames.as_seq(),
+            images: &input.images,
+            smoothing: input.smoothing,
+        })
+        .map_err(|e| ApiError::Internal(format!("a job's input: {e}")))?;
+        Ok(EncodedInput {
+            bytes,
+            frames: input.frames.len(),
+            work,
+            camera: serde_json::to_string(input.tracker.camera()).unwrap_or_default(),
+            times: serde_json::to_string(&input.times).unwrap_or_default(),
+        })
+    }
 }
 
 fn meta_key(id: &str) -> String {
@@ -173,6 +215,8 @@ pub struct JobQueue {
     max_queued: usize,
     /// Most jobs one client may hold.
     max_per_client: usize,
+    /// Where a taken job's frames are spooled.
+    dir: std::path::PathBuf,
 }
 
 fn unreachable(e: redis::RedisError) -> ApiError {
@@ -189,6 +233,7 @@ impl JobQueue {
         retention: Duration,
         max_queued: usize,
         max_per_client: usize,
+        dir: std::path::PathBuf,
     ) -> JobQueue {
         JobQueue {
             store,
@@ -204,27 +249,15 @@ impl JobQueue {
             retention,
             max_queued: max_queued.max(1),
             max_per_client: max_per_client.max(1),
+            dir,
         }
     }
 
     /// Queues a job for `client`; 503 when the queue holds its maximum, 429
     /// when the client holds its share of jobs (queued, running or kept) on
     /// any replica.
-    pub async fn submit(&self, input: &JobInput, client: &Client) -> Result<String, ApiError> {
+    pub async fn submit(&self, input: EncodedInput, client: &Client) -> Result<String, ApiError> {
         let id = uuid::Uuid::new_v4().simple().to_string();
-        let stored = rmp_serde::to_vec_named(&StoredInputRef {
-            tracker: &input.tracker,
-            frames: &input.frames,
-            smoothing: input.smoothing,
-        })
-        .map_err(|e| ApiError::Internal(e.to_string()))?;
-        let times: Vec<f64> = input.frames.iter().map(|(t, _)| *t).collect();
-        let work = input.frames.len()
-            * if input.smoothing == Smoothing::Passes {
-                2
-            } else {
-                1
-            };
         let queued: i64 = self
             .store
             .call(
@@ -235,11 +268,11 @@ impl JobQueue {
                     .key(input_key(&id))
                     .key(format!("{PREFIX}client-jobs:{}", client.key()))
                     .arg(&id)
-                    .arg(stored)
-                    .arg(input.frames.len())
-                    .arg(work)
-                    .arg(serde_json::to_string(input.tracker.camera()).unwrap_or_default())
-                    .arg(serde_json::to_string(&times).unwrap_or_default())
+                    .arg(input.bytes)
+                    .arg(input.frames)
+                    .arg(input.work)
+                    .arg(input.camera)
+                    .arg(input.times)
                     .arg(self.max_queued)
                     .arg(self.max_per_client)
                     .arg(PREFIX)
@@ -292,22 +325,31 @@ impl JobQueue {
             )
             .await
             .map_err(unavailable)?;
+        let dir = self.dir.clone();
         let decoded = match bytes {
-            Some(bytes) => decode_off_runtime(move || {
-                rmp_serde::from_slice::<StoredInput>(&bytes)
-                    .map(Box::new)
-                    .map_err(|e| e.to_string())
-            })
-            .await
-            .map(|s| JobInput {
-                tracker: s.tracker,
-                frames: s.frames,
-                smoothing: s.smoothing,
-            }),
+            Some(bytes) => {
+                decode_off_runtime(move || {
+                    let s =
+                        rmp_serde::from_slice::<StoredInput>(&bytes).map_err(|e| e.to_string())?;
+                    drop(bytes);
+                    let mut frames = Spool::new(&dir).map_err(|e| e.to_string())?;
+                    for frame in &s.frames {
+                        frames.push(frame).map_err(|e| e.to_string())?;
+                    }
+                    Ok(Box::new(JobInput {
+                        tracker: s.tracker,
+                        times: s.frames.iter().map(|(t, _)| *t).collect(),
+                        frames,
+                        images: s.images,
+                        smoothing: s.smoothing,
+                    }))
+                })
+                .await
+            }
             None => Err("its input is gone".into()),
         };
         match decoded {
-            Ok(input) => Ok(Some((id, input))),
+            Ok(input) => Ok(Some((id, *input))),
             Err(e) => {
                 let results = self.results(&id);
                 tokio::task::spawn_blocking(move || {
@@ -512,13 +554,6 @@ impl JobQueue {
         }
         Ok(())
     }
-}
-
-#[derive(Serialize)]
-struct StoredInputRef<'a> {
-    tracker: &'a Tracker,
-    frames: &'a [(f64, Vec<Observation>)],
-    smoothing: Smoothing,
 }
 
 struct Meta {

@@ -1,22 +1,19 @@
 //! Sequence upload jobs.
 
-use std::collections::HashMap;
-
 use axum::Json;
-use axum::extract::{FromRequest, Multipart, Path, Query, Request, State};
+use axum::extract::{Path, Query, Request, State};
 use axum::http::{StatusCode, header};
 use axum::response::IntoResponse;
 use glovetrack_core::layout::Layout;
 use glovetrack_core::track::Smoothing;
-use glovetrack_core::{Sequence, Tracker, TrackerConfig};
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
 use crate::server::AppState;
 use crate::server::error::{ApiError, Problem};
-use crate::server::extract::{is_json, media_type, parse_json, read_body};
-use crate::server::images::{self, ImageFrame};
+use crate::server::intake;
 use crate::server::jobs::{JobInput, JobStatus};
+use crate::server::queue::EncodedInput;
 use crate::server::schemas::{LayoutDoc, SequenceDoc, ShapedDoc};
 use crate::server::shares::Client;
 
@@ -94,43 +91,36 @@ pub async fn create_sequence_job(
         .await
         .map_err(|_| busy())?
         .map_err(|_| busy())?;
-    let media = media_type(request.headers());
-    let (sequence, parts) = if is_json(request.headers()) {
-        (
-            parse_json::<Sequence>(&read_body(request, &()).await?)?,
-            HashMap::new(),
-        )
-    } else if media == "multipart/form-data" {
-        read_multipart(request).await?
-    } else {
-        return Err(ApiError::UnsupportedMedia(format!(
-            "a sequence is application/json or multipart/form-data, not {media:?}"
-        )));
-    };
-    app.jobs.check_frames(sequence.frames.len())?;
     let smoothing = options.smoothing()?;
-    // Decoding and detecting a whole upload's images, and spooling its
-    // frames, would stall the runtime's threads and every stream on them.
+    let upload = intake::receive(request, app.jobs.dir()).await?;
+    // Reading the sequence back, checking and spooling its frames would
+    // stall the runtime's threads and every stream on them.
     let prepared = app.clone();
-    let input =
-        tokio::task::spawn_blocking(move || job_input(sequence, &parts, &prepared, smoothing))
-            .await
-            .map_err(intake_failed)??;
-    let id = match &app.queue {
+    let input = tokio::task::spawn_blocking(move || {
+        let input = intake::job_input(upload, &prepared, smoothing)?;
+        Ok::<_, ApiError>(match &prepared.queue {
+            Some(_) => Prepared::Queued(EncodedInput::of(input)?),
+            None => Prepared::Here(Box::new(input)),
+        })
+    })
+    .await
+    .map_err(intake_failed)??;
+    let id = match (input, &app.queue) {
         // Any replica's workers may take it.
-        Some(queue) => queue.submit(&input, &client).await?,
-        None => {
+        (Prepared::Queued(input), Some(queue)) => queue.submit(input, &client).await?,
+        (Prepared::Here(input), _) => {
             let share = app.shares.jobs.take(&client)?;
             let started = app.clone();
             tokio::task::spawn_blocking(move || {
                 started
                     .jobs
-                    .start(input, &started.pool, share)
+                    .start(*input, &started.pool, share)
                     .map(|job| job.id.clone())
             })
             .await
             .map_err(intake_failed)??
         }
+        (Prepared::Queued(_), None) => unreachable!("queued only with a queue"),
     };
     let location = format!("/v1/jobs/{id}");
     Ok((
@@ -140,103 +130,14 @@ pub async fn create_sequence_job(
     ))
 }
 
-async fn read_multipart(
-    request: Request,
-) -> Result<(Sequence, HashMap<String, Vec<u8>>), ApiError> {
-    let mut form = Multipart::from_request(request, &())
-        .await
-        .map_err(|e| ApiError::Malformed(format!("multipart form: {}", e.body_text())))?;
-    let mut sequence = None;
-    let mut parts = HashMap::new();
-    loop {
-        let field = form.next_field().await.map_err(multipart_error)?;
-        let Some(field) = field else { break };
-        let name = field.name().unwrap_or_default().to_string();
-        let file_name = field.file_name().map(str::to_string);
-        let bytes = field.bytes().await.map_err(multipart_error)?;
-        if name == "sequence" {
-            sequence = Some(parse_json::<Sequence>(&bytes)?);
-        } else {
-            // An image is found by its part name, or else by its file name.
-            if let Some(file_name) = file_name {
-                parts.entry(file_name).or_insert_with(|| bytes.to_vec());
-            }
-            parts.insert(name, bytes.to_vec());
-        }
-    }
-    let sequence =
-        sequence.ok_or_else(|| ApiError::Invalid("the form has no `sequence` part".into()))?;
-    Ok((sequence, parts))
+/// A job's input, ready to run here or to be queued for any replica.
+enum Prepared {
+    Here(Box<JobInput>),
+    Queued(EncodedInput),
 }
 
-fn multipart_error(e: axum::extract::multipart::MultipartError) -> ApiError {
-    if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
-        ApiError::TooLarge("the upload is bigger than allowed".into())
-    } else {
-        ApiError::Malformed(format!("multipart form: {}", e.body_text()))
-    }
-}
-
-/// Validates a sequence and turns every frame into tracker input; image
-/// frames go through the detector hook.
 fn intake_failed(e: tokio::task::JoinError) -> ApiError {
     ApiError::Internal(format!("job intake: {e}"))
-}
-
-fn job_input(
-    mut sequence: Sequence,
-    parts: &HashMap<String, Vec<u8>>,
-    app: &AppState,
-    smoothing: Smoothing,
-) -> Result<JobInput, ApiError> {
-    use base64::Engine;
-    let hand = sequence.prepare()?;
-    let glove = glovetrack_core::detect::Glove::from_spec(&sequence.glove)
-        .map_err(|e| ApiError::Invalid(e.to_string()))?;
-    let mut detector = None;
-    let mut frames = Vec::with_capacity(sequence.frames.len());
-    for (i, frame) in sequence.frames.iter().enumerate() {
-        let observations = if frame.markers.is_some() {
-            frame.observations()
-        } else {
-            let bytes = match (&frame.image, &frame.image_base64) {
-                (_, Some(encoded)) => base64::engine::general_purpose::STANDARD
-                    .decode(encoded)
-                    .map_err(|e| ApiError::Malformed(format!("frame {i}, image_base64: {e}")))?,
-                (Some(path), None) => parts.get(path).cloned().ok_or_else(|| {
-                    ApiError::Invalid(format!(
-                        "frame {i}, image: no form part named {path:?}; upload it as multipart"
-                    ))
-                })?,
-                (None, None) => Vec::new(),
-            };
-            images::detect_markers(
-                &sequence.camera,
-                match &mut detector {
-                    Some(d) => d,
-                    empty => empty.insert(images::detector_for(&sequence.glove)?),
-                },
-                &ImageFrame::Encoded(&bytes),
-                app.config.max_image_pixels,
-            )
-            .map_err(|e| match e {
-                ApiError::UnsupportedMedia(d) => {
-                    ApiError::UnsupportedMedia(format!("frame {i}: {d}"))
-                }
-                other => other,
-            })?
-        };
-        frames.push((frame.t, observations));
-    }
-    let marker_model = glove.marker_model(&hand, detector.is_some());
-    let mut tracker =
-        Tracker::new(sequence.camera, hand, TrackerConfig::default()).with_markers(&glove.markers);
-    tracker.set_marker_model(marker_model);
-    Ok(JobInput {
-        tracker,
-        frames,
-        smoothing,
-    })
 }
 
 /// Show a job's state and progress.
