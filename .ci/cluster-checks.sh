@@ -7,6 +7,7 @@
 #      finishes; the resumed sessions must agree with runs that were never
 #      interrupted.
 #   2. A smoothed job's worker is killed; the job is taken again and done.
+#      An image job queued through nginx gives the joints `track` gives.
 #   3. Redis is restarted under load: tracking goes on, /readyz and the
 #      metrics say the store is unreachable meanwhile, and afterwards a
 #      killed replica's sessions still move.
@@ -92,6 +93,31 @@ attempts=$(redis-cli -p $REDIS_PORT --raw hget "glovetrack:job:$job" attempts)
 echo "job $state after $attempts runs, $lines descriptors"
 [ "$state" = done ] && [ "$lines" = 3600 ] && [ "$attempts" -ge 2 ] || fail "the job did not survive its worker"
 start_replica "${worker#r}"
+
+echo "== 2b. an image job through the queue"
+"$BIN" synth --frames 12 --seed 32 --images "$WORK/images" -o "$WORK/images/sequence.json"
+python3 - "$WORK/images" "$WORK/images.json" <<'EOF'
+import base64, json, sys
+d = json.load(open(f"{sys.argv[1]}/sequence.json"))
+for f in d["frames"]:
+    f["image_base64"] = base64.b64encode(open(f"{sys.argv[1]}/{f.pop('image')}", "rb").read()).decode()
+json.dump(d, open(sys.argv[2], "w"))
+EOF
+job=$(curl -sf -XPOST "127.0.0.1:$NGINX_PORT/v1/sequences" \
+  -H 'content-type: application/json' --data-binary @"$WORK/images.json" | python3 -c 'import json,sys; print(json.load(sys.stdin)["job"])')
+for _ in $(seq 600); do
+  state=$(curl -sf "127.0.0.1:$NGINX_PORT/v1/jobs/$job" | python3 -c 'import json,sys; print(json.load(sys.stdin)["state"])')
+  [ "$state" = done ] || [ "$state" = failed ] && break
+  sleep 0.2
+done
+curl -sf "127.0.0.1:$NGINX_PORT/v1/jobs/$job/descriptors" >"$WORK/images.jsonl"
+"$BIN" track "$WORK/images/sequence.json" >"$WORK/images-track.jsonl"
+python3 - "$WORK/images.jsonl" "$WORK/images-track.jsonl" <<'EOF' || fail "the image job differs from track"
+import json, sys
+job, track = ([json.loads(l)["joints"] for l in open(p)] for p in sys.argv[1:])
+print(f"image job done: {len(job)} descriptors, joints as track's: {job == track}")
+sys.exit(0 if len(job) == 12 and job == track else 1)
+EOF
 
 echo "== 3. Redis restarted under load"
 "$BIN" loadtest --addr "127.0.0.1:$NGINX_PORT" --sessions 10 --seconds 14 --reconnect 30 \

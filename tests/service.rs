@@ -2442,6 +2442,7 @@ async fn mediapipe_landmarks_are_tracked_like_the_markers_they_stand_for() {
 }
 
 #[tokio::test]
+#[cfg(target_os = "linux")]
 async fn a_job_past_its_limits_is_refused_or_failed_and_its_file_goes_with_it() {
     let dir = tempfile::tempdir().unwrap();
     let folder = dir.path().to_path_buf();
@@ -2467,8 +2468,13 @@ async fn a_job_past_its_limits_is_refused_or_failed_and_its_file_goes_with_it() 
         .unwrap()
         .to_string();
     assert_eq!(wait_for_job(&app, &small).await["state"], "done");
-    let files = || std::fs::read_dir(dir.path()).unwrap().count();
+    let files = || open_files_in(dir.path());
     assert_eq!(files(), 1, "the job's descriptors are in its own file");
+    assert_eq!(
+        std::fs::read_dir(dir.path()).unwrap().count(),
+        0,
+        "a job's files have no names: a killed server leaves none behind"
+    );
     let big = upload(20).await.json::<Value>().await.unwrap()["job"]
         .as_str()
         .unwrap()
@@ -2495,6 +2501,7 @@ async fn a_job_past_its_limits_is_refused_or_failed_and_its_file_goes_with_it() 
 }
 
 #[tokio::test]
+#[cfg(target_os = "linux")]
 async fn a_smoothed_job_leaves_only_its_results_when_it_is_done() {
     let dir = tempfile::tempdir().unwrap();
     let folder = dir.path().to_path_buf();
@@ -2503,12 +2510,18 @@ async fn a_smoothed_job_leaves_only_its_results_when_it_is_done() {
     let descriptors = job_descriptors(&app, &body, "?smooth=true").await;
     assert_eq!(descriptors.len(), 60);
     // The files of its frames, passes and combined frames went with it.
-    let names: Vec<String> = std::fs::read_dir(dir.path())
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    assert_eq!(names.len(), 1, "{names:?}");
+    assert_eq!(open_files_in(dir.path()), 1);
     app.shutdown().await;
+}
+
+/// Files in `dir` this process holds open, named or not.
+#[cfg(target_os = "linux")]
+fn open_files_in(dir: &std::path::Path) -> usize {
+    std::fs::read_dir("/proc/self/fd")
+        .unwrap()
+        .filter_map(|fd| std::fs::read_link(fd.ok()?.path()).ok())
+        .filter(|target| target.starts_with(dir))
+        .count()
 }
 
 #[tokio::test]

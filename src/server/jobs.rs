@@ -27,7 +27,7 @@ use super::error::ApiError;
 use super::images::{self, ImageFrame};
 use super::sessions::{FrameSource, fit_frame};
 use super::shares::Share;
-use super::spool::{Spool, spool_error};
+use super::spool::{ReadAt, Spool, spool_error};
 use super::workers::{Lane, Overflow, SubmitError, WorkerPool};
 
 /// Frames fitted per work item before the job yields its worker.
@@ -114,9 +114,9 @@ pub struct Job {
     camera: Camera,
     /// The frames' timestamps (a BVH download's frame time).
     times: Vec<f64>,
-    /// The file the descriptors are written to, one JSON document a line;
-    /// `None` when they go to the shared store.
-    path: Option<PathBuf>,
+    /// The file the descriptors are written to, one JSON document a line
+    /// (a handle for readers); `None` when they go to the shared store.
+    results_file: Option<File>,
     frames: usize,
     /// Frame fits the job needs: one per frame, two when smoothed.
     work: usize,
@@ -253,21 +253,19 @@ impl Job {
         }
         let written = p.result_bytes;
         drop(p);
-        let path = self.path.as_ref().ok_or_else(|| {
+        let file = self.results_file.as_ref().ok_or_else(|| {
             ApiError::Internal(format!("job {} keeps its results in the store", self.id))
         })?;
         // An open file stays readable if the job is removed meanwhile.
-        let file = File::open(path)
+        let file = file
+            .try_clone()
             .map_err(|e| ApiError::Internal(format!("job {} results: {e}", self.id)))?;
-        let from = from.unwrap_or(0);
-        if layout == Layout::Native && from == 0 {
-            let whole = tokio::io::AsyncReadExt::take(tokio::fs::File::from_std(file), written);
-            let stream = tokio_util::io::ReaderStream::new(whole);
-            return Ok((layout.media_type(), Body::from_stream(stream)));
-        }
         let writer = download_writer(layout, &self.camera, hand, &self.times);
-        let file = std::io::Read::take(file, written);
-        Ok((layout.media_type(), convert_streaming(file, from, writer)))
+        let file = std::io::Read::take(ReadAt::new(file), written);
+        Ok((
+            layout.media_type(),
+            convert_streaming(file, from.unwrap_or(0), writer),
+        ))
     }
 
     fn finish(&self, state: JobState, error: Option<String>) {
@@ -540,8 +538,11 @@ pub fn convert_streaming(
     from: usize,
     writer: Option<RecordingWriter>,
 ) -> Body {
-    let (tx, rx) = tokio::sync::mpsc::channel::<std::io::Result<String>>(4);
+    let (tx, rx) = tokio::sync::mpsc::channel::<std::io::Result<bytes::Bytes>>(4);
     tokio::task::spawn_blocking(move || {
+        if writer.is_none() && from == 0 {
+            return copy_chunks(file, &tx);
+        }
         let mut chunk = writer
             .as_ref()
             .map(RecordingWriter::header)
@@ -563,16 +564,38 @@ pub fn convert_streaming(
             }
             if chunk.len() >= DOWNLOAD_CHUNK {
                 // The reader hung up: stop.
-                if tx.blocking_send(Ok(std::mem::take(&mut chunk))).is_err() {
+                if tx.blocking_send(Ok(std::mem::take(&mut chunk).into())).is_err() {
                     return;
                 }
             }
         }
-        let _ = tx.blocking_send(Ok(chunk));
+        let _ = tx.blocking_send(Ok(chunk.into()));
     });
     // A receiver may be polled again after its end (the body layers do).
     let mut rx = rx;
     Body::from_stream(futures_util::stream::poll_fn(move |cx| rx.poll_recv(cx)))
+}
+
+/// Sends the file as it is, a chunk at a time.
+fn copy_chunks(
+    mut file: impl std::io::Read,
+    tx: &tokio::sync::mpsc::Sender<std::io::Result<bytes::Bytes>>,
+) {
+    loop {
+        let mut chunk = vec![0; DOWNLOAD_CHUNK];
+        let sent = match file.read(&mut chunk) {
+            Ok(0) => return,
+            Ok(n) => {
+                chunk.truncate(n);
+                tx.blocking_send(Ok(chunk.into()))
+            }
+            Err(e) => tx.blocking_send(Err(e)),
+        };
+        if sent.is_err() {
+            // The reader hung up.
+            return;
+        }
+    }
 }
 
 fn append_line(job: &Job, descriptor: &Descriptor) -> Result<(), ApiError> {
@@ -593,14 +616,6 @@ fn append_line(job: &Job, descriptor: &Descriptor) -> Result<(), ApiError> {
     results.write_line(&line)?;
     p.result_bytes = total;
     Ok(())
-}
-
-impl Drop for Job {
-    fn drop(&mut self) {
-        if let Some(path) = &self.path {
-            let _ = std::fs::remove_file(path);
-        }
-    }
 }
 
 fn step(job: Arc<Job>, mut run: Run, lane: Arc<Lane>) {
@@ -657,16 +672,14 @@ fn report_progress(job: &Job) -> Result<(), ApiError> {
     Ok(())
 }
 
-/// A new result file, readable by this user only.
-fn create_results(path: &Path) -> Result<BufWriter<File>, ApiError> {
-    let mut options = std::fs::OpenOptions::new();
-    options.write(true).create_new(true);
-    #[cfg(unix)]
-    std::os::unix::fs::OpenOptionsExt::mode(&mut options, 0o600);
-    options
-        .open(path)
-        .map(BufWriter::new)
-        .map_err(|e| ApiError::Unavailable(format!("cannot store a job's results: {e}")))
+/// A new result file, readable by this user only, and a handle to read it.
+fn create_results(dir: &Path) -> Result<(BufWriter<File>, File), ApiError> {
+    let unavailable = |e: std::io::Error| {
+        ApiError::Unavailable(format!("cannot store a job's results: {e}"))
+    };
+    let file = tempfile::tempfile_in(dir).map_err(unavailable)?;
+    let reader = file.try_clone().map_err(unavailable)?;
+    Ok((BufWriter::new(file), reader))
 }
 
 /// All jobs, at most `max_jobs` at once.
@@ -723,9 +736,8 @@ impl JobRegistry {
         share: Share,
     ) -> Result<Arc<Job>, ApiError> {
         let id = uuid::Uuid::new_v4().simple().to_string();
-        let path = self.limits.dir.join(format!("glovetrack-job-{id}.jsonl"));
         self.run(id, input, pool, Some(share), || {
-            create_results(&path).map(|f| (Results::File(f), Some(path.clone())))
+            create_results(&self.limits.dir).map(|(f, reader)| (Results::File(f), Some(reader)))
         })
     }
 
@@ -748,7 +760,7 @@ impl JobRegistry {
         input: JobInput,
         pool: &WorkerPool,
         share: Option<Share>,
-        results: impl FnOnce() -> Result<(Results, Option<PathBuf>), ApiError>,
+        results: impl FnOnce() -> Result<(Results, Option<File>), ApiError>,
     ) -> Result<Arc<Job>, ApiError> {
         self.check_frames(input.frames.len())?;
         let detecting = match &input.images {
@@ -778,7 +790,7 @@ impl JobRegistry {
                 }
             }
         }
-        let (results, path) = results()?;
+        let (results, results_file) = results()?;
         let dir = &self.limits.dir;
         let work = input.work();
         let run = Run {
@@ -810,7 +822,7 @@ impl JobRegistry {
             id: id.clone(),
             camera: run.tracker.camera().clone(),
             times: input.times,
-            path,
+            results_file,
             frames: run.frames.len(),
             work,
             cancelled: AtomicBool::new(false),
@@ -846,7 +858,7 @@ impl JobRegistry {
     pub fn running_taken(&self) -> Vec<String> {
         lock(&self.jobs)
             .values()
-            .filter(|j| j.path.is_none() && lock(&j.progress).finished.is_none())
+            .filter(|j| j.results_file.is_none() && lock(&j.progress).finished.is_none())
             .map(|j| j.id.clone())
             .collect()
     }

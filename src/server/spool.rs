@@ -20,7 +20,7 @@ pub struct Spool<T> {
     offsets: Vec<u64>,
     written: u64,
     /// The reader of [`Spool::read_at`], and the record it stands at.
-    reader: Option<(BufReader<At>, usize)>,
+    reader: Option<(BufReader<ReadAt>, usize)>,
     kind: std::marker::PhantomData<T>,
 }
 
@@ -64,10 +64,10 @@ impl<T: Serialize + DeserializeOwned> Spool<T> {
     }
 
     /// A reader of the records from `offset`, beside the writer.
-    fn open(&mut self, offset: u64) -> Result<BufReader<At>, ApiError> {
+    fn open(&mut self, offset: u64) -> Result<BufReader<ReadAt>, ApiError> {
         self.file.flush().map_err(spool_error)?;
         let file = self.file.get_ref().try_clone().map_err(spool_error)?;
-        Ok(BufReader::new(At { file, offset }))
+        Ok(BufReader::new(ReadAt { file, offset }))
     }
 
     /// Every value in the order written.
@@ -123,14 +123,21 @@ fn read_record<T: DeserializeOwned>(reader: &mut impl Read) -> Result<T, ApiErro
     rmp_serde::from_slice(&record).map_err(spool_error)
 }
 
-/// Reads a file from an offset of its own. The writer shares the file's
+/// Reads a file from an offset of its own. A writer shares the file's
 /// position with every handle cloned from it, so readers must not move it.
-struct At {
+pub struct ReadAt {
     file: File,
     offset: u64,
 }
 
-impl Read for At {
+impl ReadAt {
+    /// Reads `file` from its start.
+    pub fn new(file: File) -> ReadAt {
+        ReadAt { file, offset: 0 }
+    }
+}
+
+impl Read for ReadAt {
     fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
         #[cfg(unix)]
         let n = std::os::unix::fs::FileExt::read_at(&self.file, buf, self.offset)?;
