@@ -564,7 +564,10 @@ pub fn convert_streaming(
             }
             if chunk.len() >= DOWNLOAD_CHUNK {
                 // The reader hung up: stop.
-                if tx.blocking_send(Ok(std::mem::take(&mut chunk).into())).is_err() {
+                if tx
+                    .blocking_send(Ok(std::mem::take(&mut chunk).into()))
+                    .is_err()
+                {
                     return;
                 }
             }
@@ -674,9 +677,8 @@ fn report_progress(job: &Job) -> Result<(), ApiError> {
 
 /// A new result file, readable by this user only, and a handle to read it.
 fn create_results(dir: &Path) -> Result<(BufWriter<File>, File), ApiError> {
-    let unavailable = |e: std::io::Error| {
-        ApiError::Unavailable(format!("cannot store a job's results: {e}"))
-    };
+    let unavailable =
+        |e: std::io::Error| ApiError::Unavailable(format!("cannot store a job's results: {e}"));
     let file = tempfile::tempfile_in(dir).map_err(unavailable)?;
     let reader = file.try_clone().map_err(unavailable)?;
     Ok((BufWriter::new(file), reader))

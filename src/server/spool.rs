@@ -12,15 +12,18 @@ use serde::de::DeserializeOwned;
 
 use super::error::ApiError;
 
-/// A spool of `T`. Records are MessagePack with field names, a length
-/// before each; where each begins is kept (8 bytes a value). A descriptor
-/// as a JSON line cost about five times the time to write and read back.
+/// A spool of `T`. Records are MessagePack with field names, one after
+/// another; where each begins is kept (8 bytes a value). A descriptor as a JSON line cost about five times
+/// the time to write and read back.
 pub struct Spool<T> {
     file: BufWriter<File>,
-    offsets: Vec<u64>,
+    /// Bytes written, and a buffer for the record being written.
     written: u64,
-    /// The reader of [`Spool::read_at`], and the record it stands at.
-    reader: Option<(BufReader<ReadAt>, usize)>,
+    record: Vec<u8>,
+    offsets: Vec<u64>,
+    /// The reader of [`Spool::read_at`], the record it stands at, and a
+    /// buffer for records.
+    reader: Option<(BufReader<ReadAt>, usize, Vec<u8>)>,
     kind: std::marker::PhantomData<T>,
 }
 
@@ -34,9 +37,10 @@ impl<T: Serialize + DeserializeOwned> Spool<T> {
         let file = tempfile::tempfile_in(dir)
             .map_err(|e| ApiError::Unavailable(format!("cannot store a job's frames: {e}")))?;
         Ok(Spool {
-            file: BufWriter::new(file),
-            offsets: Vec::new(),
+            file: BufWriter::with_capacity(1 << 16, file),
             written: 0,
+            record: Vec::new(),
+            offsets: Vec::new(),
             reader: None,
             kind: std::marker::PhantomData,
         })
@@ -52,14 +56,13 @@ impl<T: Serialize + DeserializeOwned> Spool<T> {
     }
 
     pub fn push(&mut self, value: &T) -> Result<(), ApiError> {
-        let record = rmp_serde::to_vec_named(value).map_err(spool_error)?;
-        let length = u32::try_from(record.len()).map_err(spool_error)?;
-        self.file
-            .write_all(&length.to_le_bytes())
-            .and_then(|()| self.file.write_all(&record))
-            .map_err(spool_error)?;
+        // Encoded whole first: many small writes to the file's buffer cost
+        // a third more, and a record cut short would shift every later one.
+        self.record.clear();
+        rmp_serde::encode::write_named(&mut self.record, value).map_err(spool_error)?;
+        self.file.write_all(&self.record).map_err(spool_error)?;
         self.offsets.push(self.written);
-        self.written += 4 + record.len() as u64;
+        self.written += self.record.len() as u64;
         Ok(())
     }
 
@@ -67,7 +70,13 @@ impl<T: Serialize + DeserializeOwned> Spool<T> {
     fn open(&mut self, offset: u64) -> Result<BufReader<ReadAt>, ApiError> {
         self.file.flush().map_err(spool_error)?;
         let file = self.file.get_ref().try_clone().map_err(spool_error)?;
-        Ok(BufReader::new(ReadAt { file, offset }))
+        Ok(BufReader::with_capacity(1 << 16, ReadAt { file, offset }))
+    }
+
+    /// Record `k`'s length: up to the next record, or the end.
+    fn length(&self, k: usize) -> usize {
+        let end = self.offsets.get(k + 1).copied().unwrap_or(self.written);
+        (end - self.offsets[k]) as usize
     }
 
     /// Every value in the order written.
@@ -75,7 +84,11 @@ impl<T: Serialize + DeserializeOwned> Spool<T> {
         &mut self,
     ) -> Result<impl Iterator<Item = Result<T, ApiError>> + use<T>, ApiError> {
         let mut reader = self.open(0)?;
-        Ok((0..self.offsets.len()).map(move |_| read_record(&mut reader)))
+        let lengths: Vec<usize> = (0..self.len()).map(|k| self.length(k)).collect();
+        let mut record = Vec::new();
+        Ok(lengths
+            .into_iter()
+            .map(move |length| read_record(&mut reader, length, &mut record)))
     }
 
     /// The values as a serde sequence, to encode them elsewhere.
@@ -89,14 +102,15 @@ impl<T: Serialize + DeserializeOwned> Spool<T> {
             .offsets
             .get(k)
             .ok_or_else(|| spool_error("no such record"))?;
+        let length = self.length(k);
         // Reading on keeps the read buffer; a jump starts a new one.
         match &mut self.reader {
-            Some((_, at)) if *at == k => {}
-            _ => self.reader = Some((self.open(offset)?, k)),
+            Some((_, at, _)) if *at == k => {}
+            _ => self.reader = Some((self.open(offset)?, k, Vec::new())),
         }
-        let (reader, at) = self.reader.as_mut().unwrap_or_else(|| unreachable!());
+        let (reader, at, record) = self.reader.as_mut().unwrap_or_else(|| unreachable!());
         *at = k + 1;
-        read_record(reader)
+        read_record(reader, length, record)
     }
 }
 
@@ -115,12 +129,16 @@ impl<T: Serialize + DeserializeOwned> Serialize for SpoolSeq<'_, T> {
     }
 }
 
-fn read_record<T: DeserializeOwned>(reader: &mut impl Read) -> Result<T, ApiError> {
-    let mut length = [0; 4];
-    reader.read_exact(&mut length).map_err(spool_error)?;
-    let mut record = vec![0; u32::from_le_bytes(length) as usize];
-    reader.read_exact(&mut record).map_err(spool_error)?;
-    rmp_serde::from_slice(&record).map_err(spool_error)
+/// Reads a record whole, then decodes it: decoding from a reader reads it
+/// a few bytes at a time, a third slower.
+fn read_record<T: DeserializeOwned>(
+    reader: &mut impl Read,
+    length: usize,
+    record: &mut Vec<u8>,
+) -> Result<T, ApiError> {
+    record.resize(length, 0);
+    reader.read_exact(record).map_err(spool_error)?;
+    rmp_serde::from_slice(record).map_err(spool_error)
 }
 
 /// Reads a file from an offset of its own. A writer shares the file's
