@@ -73,6 +73,11 @@ pub struct SynthArgs {
     /// Render glove frames into this folder and write `image` frames.
     #[arg(long)]
     pub images: Option<PathBuf>,
+    /// Render settings for --images as JSON (any subset: `blur_sigma`,
+    /// `noise_sigma`, `light`, `ambient`, `specular`, `gain`,
+    /// `colour_cast`, `sleeve`, `clutter`).
+    #[arg(long, requires = "images", value_name = "RENDER.json")]
+    pub render_config: Option<PathBuf>,
     /// Where to write the sequence.
     #[arg(short = 'o', long = "output")]
     pub output: PathBuf,
@@ -148,7 +153,16 @@ pub fn run(args: SynthArgs) -> Result<(), CliError> {
         seq.glove = spec;
     }
     if let Some(dir) = &args.images {
-        render_frames(&mut seq, dir, &args.output, config.seed)?;
+        let render = match &args.render_config {
+            None => RenderConfig::default(),
+            Some(path) => {
+                let text = std::fs::read_to_string(path)
+                    .map_err(|e| CliError::Other(format!("{}: {e}", path.display())))?;
+                glovetrack_core::sequence::parse_json(&text)
+                    .map_err(|e| CliError::Input(format!("{}: {e}", path.display())))?
+            }
+        };
+        render_frames(&mut seq, dir, &args.output, config.seed, &render)?;
     }
     crate::io::write_sequence(&args.output, &seq)?;
     Ok(())
@@ -157,14 +171,19 @@ pub fn run(args: SynthArgs) -> Result<(), CliError> {
 /// Renders every frame of `seq` as a glove image into `dir` and turns the
 /// frames into `image` frames; `truth.visible` becomes the markers the
 /// image shows (at least [`MIN_VISIBLE_AREA`] pixels).
-fn render_frames(seq: &mut Sequence, dir: &Path, output: &Path, seed: u64) -> Result<(), CliError> {
+fn render_frames(
+    seq: &mut Sequence,
+    dir: &Path,
+    output: &Path,
+    seed: u64,
+    config: &RenderConfig,
+) -> Result<(), CliError> {
     std::fs::create_dir_all(dir).map_err(|e| CliError::Other(format!("{}: {e}", dir.display())))?;
     let hand = seq
         .hand
         .geometry()
         .map_err(|e| CliError::Input(e.to_string()))?;
     let glove = Glove::from_spec(&seq.glove).map_err(|e| CliError::Input(e.to_string()))?;
-    let config = RenderConfig::default();
     let base = output.parent().unwrap_or(Path::new(""));
     let mut renderer = Renderer::default();
     for (i, frame) in seq.frames.iter_mut().enumerate() {
@@ -181,7 +200,7 @@ fn render_frames(seq: &mut Sequence, dir: &Path, output: &Path, seed: u64) -> Re
                 &hand,
                 &params.to_pose(),
                 &glove,
-                &config,
+                config,
                 frame_seed,
             )
             .map_err(|e| CliError::Input(e.to_string()))?;

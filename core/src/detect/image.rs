@@ -112,7 +112,7 @@ impl<'a> ImageView<'a> {
 }
 
 /// An owned RGB image, row-major, top row first.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct RgbImage {
     pub width: u32,
     pub height: u32,

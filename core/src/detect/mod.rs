@@ -121,6 +121,15 @@ pub struct DetectorConfig {
     /// and counted over all rays a quarter of the tips seen (≥ 25 px) fell
     /// short on 640×480 renders.
     pub min_ring_glove_share: f64,
+    /// A frame that gives fewer candidates than this is detected once more
+    /// after an unsharp mask, and the look that found more kept: blur
+    /// blends a ring's narrow bands into one another. Sharpening every
+    /// frame lost a tenth of the rings of sharp ones (0: never).
+    pub sharpen_below: usize,
+    /// The unsharp mask's Gaussian, pixels.
+    pub sharpen_sigma: f64,
+    /// How much of the detail it adds back (1: as much again).
+    pub sharpen_amount: f64,
 }
 
 impl Default for DetectorConfig {
@@ -154,6 +163,9 @@ impl Default for DetectorConfig {
             min_finger_glove_share: 0.15,
             simple_wrist_context: 5.0,
             simple_wrist_min_area_ratio: 0.5,
+            sharpen_below: 14,
+            sharpen_sigma: 1.0,
+            sharpen_amount: 1.0,
         }
     }
 }
@@ -172,6 +184,11 @@ impl DetectorConfig {
             && self.grow_radius < 0.5)
         {
             return bad("need 0 < seed_radius <= grow_radius < 0.5");
+        }
+        if !(self.sharpen_sigma > 0.0 && self.sharpen_sigma <= 10.0)
+            || !(0.0..=10.0).contains(&self.sharpen_amount)
+        {
+            return bad("need 0 < sharpen_sigma <= 10 and 0 <= sharpen_amount <= 10");
         }
         if self.min_sum > 765 || self.white_min_sum > 765 {
             return bad("min_sum and white_min_sum are R+G+B sums, at most 765");
@@ -269,6 +286,44 @@ pub struct Detector {
     /// Long-axis length of each candidate's region, pixels.
     lengths: Vec<f64>,
     keep: Vec<bool>,
+    /// The sharpened frame and its buffers, reused.
+    sharpened: Sharpened,
+    /// The first look's candidates while the second is taken.
+    first_look: Vec<Candidate>,
+}
+
+/// Buffers of the unsharp mask.
+#[derive(Clone, Debug, Default)]
+struct Sharpened {
+    image: RgbImage,
+    blurred: Vec<[f32; 3]>,
+    scratch: Vec<[f32; 3]>,
+}
+
+impl Sharpened {
+    /// `image` + `amount` · (`image` − its Gaussian blur), in `self.image`.
+    fn run(&mut self, image: &ImageView, sigma: f64, amount: f32) {
+        let (w, h) = (image.width() as usize, image.height() as usize);
+        self.blurred.clear();
+        for y in 0..h {
+            self.blurred
+                .extend((0..w).map(|x| image.rgb(x, y).map(f32::from)));
+        }
+        if (self.image.width, self.image.height) != (image.width(), image.height()) {
+            self.image = RgbImage::new(image.width(), image.height());
+        }
+        let out = &mut self.image.data;
+        for (i, px) in self.blurred.iter().enumerate() {
+            out[3 * i..3 * i + 3].copy_from_slice(&px.map(|v| v as u8));
+        }
+        crate::render::gaussian_blur(&mut self.blurred, &mut self.scratch, w, h, sigma);
+        for (o, b) in out.chunks_exact_mut(3).zip(&self.blurred) {
+            for c in 0..3 {
+                let v = f32::from(o[c]);
+                o[c] = (v + amount * (v - b[c])).round().clamp(0.0, 255.0) as u8;
+            }
+        }
+    }
 }
 
 impl Detector {
@@ -298,6 +353,8 @@ impl Detector {
             labeller: Labeller::default(),
             candidates: Vec::new(),
             lengths: Vec::new(),
+            sharpened: Sharpened::default(),
+            first_look: Vec::new(),
             keep: Vec::new(),
         })
     }
@@ -314,10 +371,33 @@ impl Detector {
         &self.classifier
     }
 
-    /// Classifies and labels a frame, then decodes its regions.
+    /// Classifies and labels a frame, then decodes its regions; a frame
+    /// that gives few candidates is looked at again sharpened
+    /// ([`DetectorConfig::sharpen_below`]).
     pub fn detect(&mut self, image: &ImageView) -> &[Candidate] {
+        let (w, h) = (image.width() as usize, image.height() as usize);
         self.label(image);
-        self.decode(image.width() as usize, image.height() as usize)
+        self.decode(w, h);
+        if self.candidates.len() >= self.config.sharpen_below {
+            return &self.candidates;
+        }
+        std::mem::swap(&mut self.candidates, &mut self.first_look);
+        let mut sharpened = std::mem::take(&mut self.sharpened);
+        sharpened.run(
+            image,
+            self.config.sharpen_sigma,
+            self.config.sharpen_amount as f32,
+        );
+        self.label(&sharpened.image.view());
+        self.decode(w, h);
+        self.sharpened = sharpened;
+        let weight = |found: &[Candidate]| -> f64 {
+            found.iter().map(|c| c.marker.score.unwrap_or(1.0)).sum()
+        };
+        if weight(&self.first_look) >= weight(&self.candidates) {
+            std::mem::swap(&mut self.candidates, &mut self.first_look);
+        }
+        &self.candidates
     }
 
     /// Step one: classes and regions (kept in [`Detector::labeller`]).
@@ -650,6 +730,11 @@ mod tests {
             ..DetectorConfig::default()
         });
         assert!(radii.contains("seed_radius"), "{radii}");
+        let sharpen = refused(DetectorConfig {
+            sharpen_sigma: 0.0,
+            ..DetectorConfig::default()
+        });
+        assert!(sharpen.contains("sharpen_sigma"), "{sharpen}");
         assert!(Detector::new(&glove, DetectorConfig::default()).is_ok());
     }
 }

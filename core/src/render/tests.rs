@@ -403,3 +403,54 @@ fn a_sleeve_hides_the_share_of_the_wrist_band_it_covers() {
     assert!((0.3..0.7).contains(&half), "{half}");
     assert_eq!(wrist_area(1.0), 0.0);
 }
+
+#[test]
+fn a_blurred_frame_is_looked_at_again_sharpened_and_a_sharp_one_loses_nothing() {
+    let glove = Glove::unique();
+    let camera = Camera::vga();
+    let hand = HandGeometry::default();
+    let mut renderer = Renderer::default();
+    let recall = |blur: f64, sharpen_below: usize, renderer: &mut Renderer| {
+        let config = DetectorConfig {
+            sharpen_below,
+            ..DetectorConfig::default()
+        };
+        let mut detector = Detector::new(&glove, config).unwrap();
+        let mut total = crate::detect::evaluate::DetectionScore::default();
+        for i in 0..8 {
+            let scene = random_scene(&hand, &camera, 41, i, 0.0, 0.0);
+            let render = RenderConfig {
+                blur_sigma: blur,
+                noise_sigma: 2.0 / 255.0,
+                ..RenderConfig::default()
+            };
+            let out = renderer
+                .render(&camera, &hand, &scene.pose, &glove, &render, scene.seed)
+                .unwrap();
+            total.add(&score_frame(
+                detector.detect(&out.image.view()),
+                &out.markers,
+                20,
+            ));
+        }
+        total
+    };
+    let default = DetectorConfig::default().sharpen_below;
+    assert!(default > 0, "sharpening is on by default");
+    let (blurred, sharpened) = (
+        recall(1.2, 0, &mut renderer),
+        recall(1.2, default, &mut renderer),
+    );
+    assert!(
+        sharpened.recall() > blurred.recall() + 0.05,
+        "{blurred:?} against {sharpened:?}"
+    );
+    let (sharp, sharp_sharpened) = (
+        recall(0.3, 0, &mut renderer),
+        recall(0.3, default, &mut renderer),
+    );
+    assert!(
+        sharp_sharpened.recall() >= sharp.recall(),
+        "{sharp:?} against {sharp_sharpened:?}"
+    );
+}
