@@ -185,9 +185,10 @@ impl DetectorConfig {
         {
             return bad("need 0 < seed_radius <= grow_radius < 0.5");
         }
-        if !(self.sharpen_sigma > 0.0 && self.sharpen_sigma <= 10.0)
-            || !(0.0..=10.0).contains(&self.sharpen_amount)
-        {
+        let sharpen = self.sharpen_sigma > 0.0
+            && self.sharpen_sigma <= 10.0
+            && (0.0..=10.0).contains(&self.sharpen_amount);
+        if !sharpen {
             return bad("need 0 < sharpen_sigma <= 10 and 0 <= sharpen_amount <= 10");
         }
         if self.min_sum > 765 || self.white_min_sum > 765 {
