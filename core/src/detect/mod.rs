@@ -124,10 +124,9 @@ pub struct DetectorConfig {
     /// A frame that gives fewer candidates than this is detected once more
     /// after an unsharp mask, and the look that found more kept: blur
     /// blends a ring's narrow bands into one another. Sharpening every
-    /// frame lost a tenth of the rings of sharp ones (0: never).
+    /// frame lost a tenth of the rings of sharp ones (0: never). The mask
+    /// blurs with a Gaussian of σ = 1 px.
     pub sharpen_below: usize,
-    /// The unsharp mask's Gaussian, pixels.
-    pub sharpen_sigma: f64,
     /// How much of the detail it adds back (1: as much again).
     pub sharpen_amount: f64,
 }
@@ -164,7 +163,6 @@ impl Default for DetectorConfig {
             simple_wrist_context: 5.0,
             simple_wrist_min_area_ratio: 0.5,
             sharpen_below: 14,
-            sharpen_sigma: 1.0,
             sharpen_amount: 1.0,
         }
     }
@@ -185,11 +183,8 @@ impl DetectorConfig {
         {
             return bad("need 0 < seed_radius <= grow_radius < 0.5");
         }
-        let sharpen = self.sharpen_sigma > 0.0
-            && self.sharpen_sigma <= 10.0
-            && (0.0..=10.0).contains(&self.sharpen_amount);
-        if !sharpen {
-            return bad("need 0 < sharpen_sigma <= 10 and 0 <= sharpen_amount <= 10");
+        if !(0.0..=10.0).contains(&self.sharpen_amount) {
+            return bad("need 0 <= sharpen_amount <= 10");
         }
         if self.min_sum > 765 || self.white_min_sum > 765 {
             return bad("min_sum and white_min_sum are R+G+B sums, at most 765");
@@ -293,35 +288,89 @@ pub struct Detector {
     first_look: Vec<Candidate>,
 }
 
-/// Buffers of the unsharp mask.
+/// The unsharp mask and its buffers, reused.
 #[derive(Clone, Debug, Default)]
 struct Sharpened {
     image: RgbImage,
-    blurred: Vec<[f32; 3]>,
-    scratch: Vec<[f32; 3]>,
+    /// Rows blurred along x, in sixteenths.
+    rows: Vec<u16>,
 }
 
+/// The binomial kernel 1 4 6 4 1: a Gaussian of σ = 1 px in integers.
+const KERNEL: [u32; 5] = [1, 4, 6, 4, 1];
+
 impl Sharpened {
-    /// `image` + `amount` · (`image` − its Gaussian blur), in `self.image`.
-    fn run(&mut self, image: &ImageView, sigma: f64, amount: f32) {
+    /// `image` + `amount` · (`image` − its blur), in `self.image`.
+    /// Hand-written in integers over whole rows, which the compiler
+    /// vectorises: it runs on every frame that shows few markers, and a
+    /// general floating-point Gaussian cost 9 ms a 640×480 frame.
+    fn run(&mut self, image: &ImageView, amount: f64) {
         let (w, h) = (image.width() as usize, image.height() as usize);
-        self.blurred.clear();
-        for y in 0..h {
-            self.blurred
-                .extend((0..w).map(|x| image.rgb(x, y).map(f32::from)));
-        }
         if (self.image.width, self.image.height) != (image.width(), image.height()) {
             self.image = RgbImage::new(image.width(), image.height());
         }
-        let out = &mut self.image.data;
-        for (i, px) in self.blurred.iter().enumerate() {
-            out[3 * i..3 * i + 3].copy_from_slice(&px.map(|v| v as u8));
+        let stride = 3 * w;
+        for y in 0..h {
+            let out = &mut self.image.data[y * stride..(y + 1) * stride];
+            match image.format() {
+                PixelFormat::Rgb8 => out.copy_from_slice(image.row(y)),
+                PixelFormat::Rgba8 => {
+                    for (o, px) in out.chunks_exact_mut(3).zip(image.row(y).chunks_exact(4)) {
+                        o.copy_from_slice(&px[..3]);
+                    }
+                }
+            }
         }
-        crate::render::gaussian_blur(&mut self.blurred, &mut self.scratch, w, h, sigma);
-        for (o, b) in out.chunks_exact_mut(3).zip(&self.blurred) {
-            for c in 0..3 {
-                let v = f32::from(o[c]);
-                o[c] = (v + amount * (v - b[c])).round().clamp(0.0, 255.0) as u8;
+        self.rows.clear();
+        self.rows.resize(stride * h, 0);
+        let interior = 6..stride.saturating_sub(6).max(6);
+        for (row, blurred) in self
+            .image
+            .data
+            .chunks_exact(stride)
+            .zip(self.rows.chunks_exact_mut(stride))
+        {
+            // The five neighbours along the row, as shifted slices.
+            let n = interior.len();
+            let taps = [0, 3, 6, 9, 12].map(|at| &row[at..at + n]);
+            for (k, b) in blurred[interior.clone()].iter_mut().enumerate() {
+                *b = taps[0][k] as u16
+                    + 4 * taps[1][k] as u16
+                    + 6 * taps[2][k] as u16
+                    + 4 * taps[3][k] as u16
+                    + taps[4][k] as u16;
+            }
+            // The two pixels at each end, their neighbours clamped.
+            for i in (0..interior.start.min(stride)).chain(interior.end..stride) {
+                let (x, c) = (i / 3, i % 3);
+                blurred[i] = KERNEL
+                    .iter()
+                    .enumerate()
+                    .map(|(k, weight)| {
+                        let xk = (x + k).saturating_sub(2).min(w - 1);
+                        *weight as u16 * row[3 * xk + c] as u16
+                    })
+                    .sum();
+            }
+        }
+        // Along y, and the detail added back, in 1/256 of a level.
+        let gain = (amount * 256.0).round() as i32;
+        for y in 0..h {
+            let at = |k: usize| {
+                let yk = (y + k).saturating_sub(2).min(h - 1);
+                &self.rows[yk * stride..(yk + 1) * stride]
+            };
+            let (r0, r1, r2, r3, r4) = (at(0), at(1), at(2), at(3), at(4));
+            let out = &mut self.image.data[y * stride..(y + 1) * stride];
+            for (i, v) in out.iter_mut().enumerate() {
+                let blur = r0[i] as i32
+                    + 4 * r1[i] as i32
+                    + 6 * r2[i] as i32
+                    + 4 * r3[i] as i32
+                    + r4[i] as i32;
+                let value = *v as i32;
+                let detail = (value << 8) - blur;
+                *v = (value + ((gain * detail) >> 16)).clamp(0, 255) as u8;
             }
         }
     }
@@ -384,11 +433,7 @@ impl Detector {
         }
         std::mem::swap(&mut self.candidates, &mut self.first_look);
         let mut sharpened = std::mem::take(&mut self.sharpened);
-        sharpened.run(
-            image,
-            self.config.sharpen_sigma,
-            self.config.sharpen_amount as f32,
-        );
+        sharpened.run(image, self.config.sharpen_amount);
         self.label(&sharpened.image.view());
         self.decode(w, h);
         self.sharpened = sharpened;
@@ -732,10 +777,10 @@ mod tests {
         });
         assert!(radii.contains("seed_radius"), "{radii}");
         let sharpen = refused(DetectorConfig {
-            sharpen_sigma: 0.0,
+            sharpen_amount: -1.0,
             ..DetectorConfig::default()
         });
-        assert!(sharpen.contains("sharpen_sigma"), "{sharpen}");
+        assert!(sharpen.contains("sharpen_amount"), "{sharpen}");
         assert!(Detector::new(&glove, DetectorConfig::default()).is_ok());
     }
 }

@@ -842,7 +842,7 @@ fn paint_background(
 }
 
 /// Separable Gaussian blur, in place (`scratch` is reused).
-pub(crate) fn gaussian_blur(
+fn gaussian_blur(
     img: &mut [[f32; 3]],
     scratch: &mut Vec<[f32; 3]>,
     w: usize,
