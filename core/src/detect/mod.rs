@@ -323,7 +323,8 @@ impl Sharpened {
         }
         self.rows.clear();
         self.rows.resize(stride * h, 0);
-        let interior = 6..stride.saturating_sub(6).max(6);
+        // The pixels two or more from either end (none in a frame under 5 wide).
+        let interior = if w >= 5 { 6..stride - 6 } else { 0..0 };
         for (row, blurred) in self
             .image
             .data
@@ -332,16 +333,18 @@ impl Sharpened {
         {
             // The five neighbours along the row, as shifted slices.
             let n = interior.len();
-            let taps = [0, 3, 6, 9, 12].map(|at| &row[at..at + n]);
-            for (k, b) in blurred[interior.clone()].iter_mut().enumerate() {
-                *b = taps[0][k] as u16
-                    + 4 * taps[1][k] as u16
-                    + 6 * taps[2][k] as u16
-                    + 4 * taps[3][k] as u16
-                    + taps[4][k] as u16;
+            if n > 0 {
+                let taps = [0, 3, 6, 9, 12].map(|at| &row[at..at + n]);
+                for (k, b) in blurred[interior.clone()].iter_mut().enumerate() {
+                    *b = taps[0][k] as u16
+                        + 4 * taps[1][k] as u16
+                        + 6 * taps[2][k] as u16
+                        + 4 * taps[3][k] as u16
+                        + taps[4][k] as u16;
+                }
             }
             // The two pixels at each end, their neighbours clamped.
-            for i in (0..interior.start.min(stride)).chain(interior.end..stride) {
+            for i in (0..interior.start).chain(interior.end..stride) {
                 let (x, c) = (i / 3, i % 3);
                 blurred[i] = KERNEL
                     .iter()
@@ -755,6 +758,33 @@ pub fn detect_markers(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn sharpening_leaves_flat_colour_alone_and_steepens_an_edge() {
+        let mut image = RgbImage::new(9, 7);
+        for (i, px) in image.data.chunks_exact_mut(3).enumerate() {
+            let x = i % 9;
+            px.copy_from_slice(&if x < 4 { [40, 90, 200] } else { [200, 90, 40] });
+        }
+        let mut sharpened = Sharpened::default();
+        sharpened.run(&image.view(), 1.0);
+        let at = |x: usize, y: usize| {
+            let i = 3 * (y * 9 + x);
+            [0, 1, 2].map(|c| sharpened.image.data[i + c])
+        };
+        for y in 0..7 {
+            assert_eq!(at(0, y), [40, 90, 200], "far from the edge, as it was");
+            assert_eq!(at(8, y), [200, 90, 40]);
+            // Either side of the edge pushed apart; the flat channel kept.
+            assert!(
+                at(3, y)[0] < 40 && at(4, y)[0] > 200,
+                "{:?} {:?}",
+                at(3, y),
+                at(4, y)
+            );
+            assert_eq!(at(3, y)[1], 90);
+        }
+    }
 
     #[test]
     fn meaningless_thresholds_are_refused_with_the_rule_they_break() {
