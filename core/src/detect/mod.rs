@@ -125,7 +125,7 @@ pub struct DetectorConfig {
     /// after an unsharp mask, and the look that found more kept: blur
     /// blends a ring's narrow bands into one another. Sharpening every
     /// frame lost a tenth of the rings of sharp ones (0: never). The mask
-    /// blurs with a Gaussian of σ = 1 px.
+    /// blurs with a Gaussian of σ = 1 px. Gloves with ring codes only.
     pub sharpen_below: usize,
     /// How much of the detail it adds back (1: as much again).
     pub sharpen_amount: f64,
@@ -431,7 +431,12 @@ impl Detector {
         let (w, h) = (image.width() as usize, image.height() as usize);
         self.label(image);
         self.decode(w, h);
-        if self.candidates.len() >= self.config.sharpen_below {
+        // The simple glove's patches carry no bands to blend; a second look
+        // only added wrong ones (a simple-glove test tracked 11.2 mm
+        // against under 10).
+        if self.candidates.len() >= self.config.sharpen_below
+            || self.glove.kind == GloveKind::Simple
+        {
             return &self.candidates;
         }
         std::mem::swap(&mut self.candidates, &mut self.first_look);
