@@ -303,7 +303,7 @@ impl Sharpened {
     /// `image` + `amount` · (`image` − its blur), in `self.image`.
     /// Hand-written in integers over whole rows, which the compiler
     /// vectorises: it runs on every frame that shows few markers, and a
-    /// general floating-point Gaussian cost 9 ms a 640×480 frame.
+    /// floating-point Gaussian made `track` on 300 frames twice as slow.
     fn run(&mut self, image: &ImageView, amount: f64) {
         let (w, h) = (image.width() as usize, image.height() as usize);
         if (self.image.width, self.image.height) != (image.width(), image.height()) {
