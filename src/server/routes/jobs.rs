@@ -78,8 +78,8 @@ pub async fn create_sequence_job(
     Query(options): Query<SequenceOptions>,
     request: Request,
 ) -> Result<impl IntoResponse, ApiError> {
-    // Held until the frames are spooled: bodies and parsed frames are what
-    // an upload costs in memory. A body waiting its turn stays unread.
+    // Held until the frames are spooled: reading an upload back costs a
+    // core's time and a file. A body waiting its turn stays unread.
     let wait = std::time::Duration::from_millis(app.config.upload_wait_ms);
     let busy = || {
         ApiError::Unavailable(format!(
@@ -105,10 +105,13 @@ pub async fn create_sequence_job(
     })
     .await
     .map_err(intake_failed)??;
-    let id = match (input, &app.queue) {
+    let id = match input {
         // Any replica's workers may take it.
-        (Prepared::Queued(input), Some(queue)) => queue.submit(input, &client).await?,
-        (Prepared::Here(input), _) => {
+        Prepared::Queued(input) => match &app.queue {
+            Some(queue) => queue.submit(input, &client).await?,
+            None => return Err(ApiError::Internal("a job queued without a queue".into())),
+        },
+        Prepared::Here(input) => {
             let share = app.shares.jobs.take(&client)?;
             let started = app.clone();
             tokio::task::spawn_blocking(move || {
@@ -120,7 +123,6 @@ pub async fn create_sequence_job(
             .await
             .map_err(intake_failed)??
         }
-        (Prepared::Queued(_), None) => unreachable!("queued only with a queue"),
     };
     let location = format!("/v1/jobs/{id}");
     Ok((
