@@ -49,10 +49,10 @@ pub async fn read_body<S: Send + Sync>(request: Request, state: &S) -> Result<By
         .await
         .map_err(|rejection| {
             if rejection.status() == axum::http::StatusCode::PAYLOAD_TOO_LARGE {
-                return ApiError::TooLarge("the body is bigger than this route allows".into());
+                return too_large();
             }
             if is_timeout(&rejection) {
-                return ApiError::Timeout("the body arrived too slowly".into());
+                return too_slow();
             }
             ApiError::Malformed(format!(
                 "could not read the body: {}",
@@ -66,14 +66,22 @@ pub fn body_error(error: axum::Error) -> ApiError {
     let mut cause: Option<&(dyn std::error::Error + 'static)> = Some(&error);
     while let Some(e) = cause {
         if e.is::<http_body_util::LengthLimitError>() {
-            return ApiError::TooLarge("the body is bigger than this route allows".into());
+            return too_large();
         }
         cause = e.source();
     }
     if is_timeout(&error) {
-        return ApiError::Timeout("the body arrived too slowly".into());
+        return too_slow();
     }
     ApiError::Malformed(format!("could not read the body: {error}"))
+}
+
+fn too_large() -> ApiError {
+    ApiError::TooLarge("the body is bigger than this route allows".into())
+}
+
+fn too_slow() -> ApiError {
+    ApiError::Timeout("the body arrived too slowly".into())
 }
 
 fn is_timeout(error: &(dyn std::error::Error + 'static)) -> bool {

@@ -7,7 +7,7 @@
 
 use std::collections::HashMap;
 use std::fs::File;
-use std::io::{BufReader, Seek, SeekFrom, Write};
+use std::io::{BufReader, Read, Seek, SeekFrom, Write};
 use std::path::Path;
 
 use axum::extract::{FromRequest, Multipart, Request};
@@ -23,7 +23,7 @@ use super::error::ApiError;
 use super::extract::{body_error, is_json, json_error, media_type};
 use super::images::{self, ImageFrame};
 use super::jobs::{FrameInput, JobInput};
-use super::spool::Spool;
+use super::spool::{ReadAt, Spool};
 
 /// An upload received: its sequence document, and a form's other parts.
 pub struct Upload {
@@ -44,12 +44,12 @@ struct Parts {
 impl Parts {
     fn get(&self, name: &str) -> Option<Result<Vec<u8>, ApiError>> {
         let (offset, len) = *self.at.get(name)?;
-        let file = self.file.as_ref()?;
         let mut bytes = vec![0; len];
-        #[cfg(unix)]
-        let read = std::os::unix::fs::FileExt::read_exact_at(file, &mut bytes, offset);
-        #[cfg(windows)]
-        let read = std::os::windows::fs::FileExt::seek_read(file, &mut bytes, offset).map(|_| ());
+        let read = self
+            .file
+            .as_ref()?
+            .try_clone()
+            .and_then(|file| ReadAt::new(file, offset).read_exact(&mut bytes));
         Some(read.map(|()| bytes).map_err(|e| upload_error(&e)))
     }
 }

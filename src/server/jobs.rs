@@ -261,7 +261,7 @@ impl Job {
             .try_clone()
             .map_err(|e| ApiError::Internal(format!("job {} results: {e}", self.id)))?;
         let writer = download_writer(layout, &self.camera, hand, &self.times);
-        let file = std::io::Read::take(ReadAt::new(file), written);
+        let file = std::io::Read::take(ReadAt::new(file, 0), written);
         Ok((
             layout.media_type(),
             convert_streaming(file, from.unwrap_or(0), writer),

@@ -70,7 +70,7 @@ impl<T: Serialize + DeserializeOwned> Spool<T> {
     fn open(&mut self, offset: u64) -> Result<BufReader<ReadAt>, ApiError> {
         self.file.flush().map_err(spool_error)?;
         let file = self.file.get_ref().try_clone().map_err(spool_error)?;
-        Ok(BufReader::with_capacity(1 << 16, ReadAt { file, offset }))
+        Ok(BufReader::with_capacity(1 << 16, ReadAt::new(file, offset)))
     }
 
     /// Record `k`'s length: up to the next record, or the end.
@@ -149,9 +149,9 @@ pub struct ReadAt {
 }
 
 impl ReadAt {
-    /// Reads `file` from its start.
-    pub fn new(file: File) -> ReadAt {
-        ReadAt { file, offset: 0 }
+    /// Reads `file` from `offset` on.
+    pub fn new(file: File, offset: u64) -> ReadAt {
+        ReadAt { file, offset }
     }
 }
 
